@@ -1,0 +1,149 @@
+"""Load and validate a robotd YAML config (format: configs/annotated.yaml).
+
+Every mistake is a :class:`ConfigError` naming the field path; the CLI prints it
+as one line and exits 2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from robotd.controller import Controller, ControllerParams
+from robotd.field import ReferenceField
+from robotd.schema import ConfigError, Node
+from robotd.world import Circle, Pose, World
+
+
+@dataclass(frozen=True)
+class SimParams:
+    dt: float = 0.01
+    duration_s: float = 20.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Config:
+    path: str
+    raw: dict[str, Any]
+    robot_id: str
+    world: World
+    goal: Pose
+    start: Pose | None
+    kappa: float
+    a: float
+    controller: ControllerParams
+    sim: SimParams
+    sections: dict[str, Node] = field(default_factory=dict)  # left for later layers to read
+
+    def reference_field(self, goal: Pose | None = None) -> ReferenceField:
+        g = goal or self.goal
+        return ReferenceField(self.world.potential(g, self.kappa), (g.x, g.y, g.theta), self.a)
+
+    def make_controller(self, goal: Pose | None = None) -> Controller:
+        return Controller(self.reference_field(goal), self.controller)
+
+
+def _pose(n: Node) -> Pose:
+    p = Pose.from_deg(n.number("x"), n.number("y"), n.number("theta_deg"))
+    n.done()
+    return p
+
+
+def _circle(n: Node, what: str) -> Circle:
+    kind = n.string("type", "circle" if what == "obstacle" else "disk", choices=("circle", "disk"))
+    del kind
+    cx, cy = n.point("center")
+    c = Circle(cx, cy, n.number("radius", gt=0))
+    n.done()
+    return c
+
+
+def parse(data: Any, path: str = "<config>", *, extra_sections: tuple[str, ...] = ()) -> Config:
+    top = Node(data, "")
+    robot = top.section("robot")
+    robot_id = robot.string("id", "robot1")
+    radius = robot.number("radius", 0.0, ge=0)
+    robot.done()
+
+    w = top.section("world", required=True)
+    room = _circle(w.section("room", required=True), "room")
+    obs_nodes = w.items("obstacles")
+    obstacles = tuple(_circle(o, "obstacle") for o in obs_nodes)
+    w.done()
+    world = World(room, obstacles, radius, tuple(o.path for o in obs_nodes))
+
+    goal = _pose(top.section("goal", required=True))
+    start = _pose(top.section("start")) if top.has("start") else None
+    top.raw("start", None)
+
+    f = top.section("field")
+    kappa = f.number("kappa", 2.0, ge=1)
+    a = f.number("a", 0.5, gt=0, lt=1)
+    f.done()
+
+    c = top.section("controller")
+    arr = c.section("arrival")
+    hyb = c.section("hybrid")
+    params = ControllerParams(
+        k1=c.number("k1", 1.0, gt=0),
+        k2=c.number("k2", 10.0, gt=0),
+        omega_max=c.number("omega_max", 20.0, gt=0),
+        arrive_position_m=arr.number("position_m", 0.02, gt=0),
+        arrive_heading_rad=math.radians(arr.number("heading_deg", 3.0, gt=0, le=180)),
+        hybrid=hyb.boolean("enabled", False),
+        a_prime=hyb.number("a_prime", 10.0, gt=0),
+        epsilon=hyb.number("epsilon", 0.05, gt=0),
+        delta_s=hyb.number("delta_s", 0.5, ge=0),
+    )
+    if params.hybrid and params.a_prime <= a:
+        raise ConfigError("controller.hybrid.a_prime", f"must be greater than field.a = {a:g} (a′ ≫ a)")
+    arr.done()
+    hyb.done()
+    c.done()
+
+    s = top.section("sim")
+    sim = SimParams(s.number("dt", 0.01, gt=0, le=0.1), s.number("duration_s", 20.0, gt=0), s.integer("seed", 0, ge=0))
+    sections = {name: top.section(name) for name in extra_sections}
+    s.done()
+    top.done()
+
+    points = {"goal": goal}
+    if start is not None:
+        points["start"] = start
+    probs = world.problems(points)
+    if probs:
+        raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
+    return Config(path, data, robot_id, world, goal, start, kappa, a, params, sim, sections)
+
+
+class MultiConfigError(ConfigError):
+    """Several independent world problems, one line each."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        super().__init__(*problems[0])
+        self.problems = problems
+
+    def __str__(self) -> str:
+        return "\n".join(f"{p}: {m}" for p, m in self.problems)
+
+
+def load(path: str | Path, *, extra_sections: tuple[str, ...] = ()) -> Config:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("", f"config file not found: {p}") from None
+    except OSError as e:
+        raise ConfigError("", f"cannot read config {p}: {e.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError("", f"{p}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+    return parse(data, str(p), extra_sections=extra_sections)

@@ -1,0 +1,113 @@
+"""Tracking controller (spec §5, paper eq. 5) and its hybrid reverse variant (eq. 6).
+
+The controller is pure: a pose and a time in, a command out. It never touches
+hardware and never reads a clock; the caller passes ``t`` so the hybrid guard
+can be tested on a simulated clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from robotd.angles import wrap
+from robotd.field import FieldSample, ReferenceField, switch
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerParams:
+    k1: float = 1.0
+    k2: float = 10.0
+    omega_max: float = 6.0  # rad/s; bounds the feed-forward at saddles and near the goal
+    arrive_position_m: float = 0.02
+    arrive_heading_rad: float = math.radians(3.0)
+    hybrid: bool = False
+    a_prime: float = 10.0  # switch parameter of the reverse region, a′ ≫ a
+    epsilon: float = 0.05
+    delta_s: float = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    v: float
+    omega: float
+    sigma: int
+    theta_d: float  # goal frame
+    heading_error: float  # wrap(θ_G − θ_d)
+    arrived: bool
+    sample: FieldSample | None
+
+
+class ReverseGuard:
+    """Definition 1 as a state machine: σ starts at −1 inside the reverse region R,
+    and flips +1 → −1 once the robot has stayed in R for δ seconds. Never flips back."""
+
+    __slots__ = ("delta", "sigma", "entered_at", "flipped_at")
+
+    def __init__(self, delta: float, start_in_region: bool):
+        self.delta = float(delta)
+        self.sigma = -1 if start_in_region else 1
+        self.entered_at: float | None = None
+        self.flipped_at: float | None = None
+
+    def update(self, t: float, in_region: bool) -> int:
+        if self.sigma < 0:
+            return self.sigma
+        if not in_region:
+            self.entered_at = None
+        elif self.entered_at is None:
+            self.entered_at = t
+        elif t - self.entered_at >= self.delta:
+            self.sigma = -1
+            self.flipped_at = t
+        return self.sigma
+
+
+class Controller:
+    """Eq. 5 / eq. 6 around a reference field. One instance per mission."""
+
+    def __init__(self, field: ReferenceField, params: ControllerParams):
+        self.field = field
+        self.p = params
+        self.guard: ReverseGuard | None = None
+
+    def in_reverse_region(self, qx: float, qy: float, phi: float | None = None) -> bool:
+        """R = { q : x · s_d(q; a′) > ε } in the goal frame."""
+        if qx <= 0.0:
+            return False
+        if phi is None:
+            phi = self.field.phi_g(qx, qy)
+        return qx * switch(phi, self.p.a_prime) > self.p.epsilon
+
+    def reset(self) -> None:
+        self.guard = None
+
+    def compute(self, x: float, y: float, theta: float, t: float) -> Command:
+        p = self.p
+        f = self.field
+        qx, qy = f.to_goal(x, y)
+        th = wrap(theta - f.gtheta)
+        r = math.hypot(qx, qy)
+        if r <= p.arrive_position_m and abs(th) <= p.arrive_heading_rad:
+            return Command(0.0, 0.0, self.guard.sigma if self.guard else 1, 0.0, th, True, None)
+
+        smp = f.sample(qx, qy)
+        sigma = 1
+        if p.hybrid:
+            inside = self.in_reverse_region(qx, qy, smp.phi)
+            if self.guard is None:
+                self.guard = ReverseGuard(p.delta_s, inside)
+            sigma = self.guard.update(t, inside)
+
+        v = sigma * p.k1 * math.tanh(r)
+        fx, fy = smp.F
+        dxx, dxy, dyx, dyy = smp.DF
+        theta_d = math.atan2(fy, fx)
+        n2 = fx * fx + fy * fy
+        ct, st = math.cos(th), math.sin(th)
+        # θ̇_d along the motion q̇ = v(cos θ_G, sin θ_G); 0/0 at critical points of F.
+        ff = (v / n2) * (fx * (dyx * ct + dyy * st) - fy * (dxx * ct + dxy * st)) if n2 > 1e-18 else 0.0
+        err = wrap(th - theta_d)
+        omega = -p.k2 * err + ff
+        omega = max(-p.omega_max, min(p.omega_max, omega))
+        return Command(v, omega, sigma, theta_d, err, False, smp)
