@@ -18,7 +18,7 @@ from robotd.field import FieldSample, ReferenceField, switch
 class ControllerParams:
     k1: float = 1.0
     k2: float = 10.0
-    omega_max: float = 6.0  # rad/s; bounds the feed-forward at saddles and near the goal
+    omega_max: float = 20.0  # rad/s; bounds the feed-forward at saddles and near the goal
     arrive_position_m: float = 0.02
     arrive_heading_rad: float = math.radians(3.0)
     hybrid: bool = False
@@ -109,5 +109,11 @@ class Controller:
         ff = (v / n2) * (fx * (dyx * ct + dyy * st) - fy * (dxx * ct + dxy * st)) if n2 > 1e-18 else 0.0
         err = wrap(th - theta_d)
         omega = -p.k2 * err + ff
-        omega = max(-p.omega_max, min(p.omega_max, omega))
+        if abs(omega) > p.omega_max:
+            # Scale v with ω so the commanded curvature survives the bound: clipping ω
+            # alone lets the robot run on while it turns, and that is what grazes
+            # obstacles when it starts pointed at one.
+            k = p.omega_max / abs(omega)
+            v *= k
+            omega *= k
         return Command(v, omega, sigma, theta_d, err, False, smp)

@@ -1,0 +1,79 @@
+"""One full control evaluation (φ derivatives → F, DF → v, ω): median and p99 in µs.
+
+    python bench/bench_control.py [--n 20000]
+
+Compares the exact Jacobian with the naive one (central differences of F, four
+extra field evaluations per tick).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import random
+import statistics
+import time
+
+from robotd.controller import Controller, ControllerParams
+from robotd.field import ReferenceField
+from robotd.world import Circle, Pose, World
+from robotd.worldgen import random_free_pose, random_sphere_world
+
+
+class NaiveJacobianField(ReferenceField):
+    """Same field, DF by central differences: what you would write without the derivation."""
+
+    H = 1e-6
+
+    def sample(self, qx, qy):
+        s = super().sample(qx, qy)
+        h = self.H
+        a, b = super().sample(qx + h, qy).F, super().sample(qx - h, qy).F
+        c, d = super().sample(qx, qy + h).F, super().sample(qx, qy - h).F
+        df = ((a[0] - b[0]) / (2 * h), (c[0] - d[0]) / (2 * h), (a[1] - b[1]) / (2 * h), (c[1] - d[1]) / (2 * h))
+        return type(s)(s.phi, s.s_d, s.z, s.grad, s.F, df)
+
+
+def time_controller(ctl: Controller, points: list[Pose], n: int) -> list[float]:
+    out = []
+    gc.disable()
+    try:
+        for i in range(n):
+            p = points[i % len(points)]
+            t0 = time.perf_counter_ns()
+            ctl.compute(p.x, p.y, p.theta, 0.0)
+            out.append((time.perf_counter_ns() - t0) / 1000.0)
+    finally:
+        gc.enable()
+    return out
+
+
+def stats(us: list[float]) -> tuple[float, float]:
+    us = sorted(us)
+    return statistics.median(us), us[int(0.99 * (len(us) - 1))]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=20000)
+    args = ap.parse_args()
+    rng = random.Random(1)
+    s1 = World(Circle(0, 0, 1), (Circle(0.4, 0.4, 0.2),))
+    w10 = random_sphere_world(rng, 10, r_range=(0.05, 0.12), gap=0.04)
+    goal = Pose(0.0, 0.0, 0.0)
+    for name, world in (("S1 (1 obstacle)", s1), ("10 obstacles", w10)):
+        g = goal if world.in_free_space(0, 0) else random_free_pose(rng, world, 0.1)
+        pts = [random_free_pose(rng, world, 0.03) for _ in range(500)]
+        row = []
+        for cls in (ReferenceField, NaiveJacobianField):
+            field = cls(world.potential(g, 2.0 + 0.5 * len(world.obstacles)), (g.x, g.y, g.theta), 0.5)
+            ctl = Controller(field, ControllerParams(arrive_position_m=1e-9))
+            time_controller(ctl, pts, 2000)  # warm-up
+            row.append(stats(time_controller(ctl, pts, args.n)))
+        (m, p99), (nm, np99) = row
+        print(f"{name:16s} exact: median {m:6.1f} µs  p99 {p99:6.1f} µs | naive FD Jacobian: "
+              f"median {nm:6.1f} µs  p99 {np99:6.1f} µs | naive/exact {nm / m:4.2f}×  (n={args.n})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+# robotd config, every field explained. Values shown are the defaults where a
+# field is optional. Units: metres, seconds, degrees in configs (radians inside).
+# Unknown fields are errors (they are usually typos), reported with their path.
+
+robot:
+  id: robot1          # names logs and (later) the Zenoh key space robotd/<id>/...
+  radius: 0.0         # m; grows every obstacle and shrinks the room (configuration
+                      # space) for the field, the validity checks and the clearance
+
+world:                # required
+  room:               # required: the disk the robot must stay inside
+    type: disk        # disk (only kind so far)
+    center: [0.0, 0.0]
+    radius: 1.0       # > 0
+  obstacles:          # list, may be empty; pairwise disjoint and strictly inside the room
+    - type: circle
+      center: [0.4, 0.4]
+      radius: 0.2
+
+goal:                 # required: the pose to reach, in the world frame
+  x: 0.0
+  y: 0.0
+  theta_deg: 0.0
+
+start:                # the simulated robot's initial pose (needed by `robotd sim`)
+  x: 0.5
+  y: 0.7
+  theta_deg: -90.0
+
+field:
+  kappa: 2.0          # ≥ 1; navigation-function exponent. Too small leaves spurious
+                      # local minima in cluttered rooms; very large flattens φ so
+                      # obstacles are felt only very close to their surface
+  a: 0.5              # 0 < a < 1; dipole switch s_d = exp(a − a/(1−φ)²)
+
+controller:
+  k1: 1.0             # > 0; v = σ k1 tanh(‖q‖)
+  k2: 10.0            # > 0; heading gain, keep k2 ≫ k1 (time-scale separation)
+  omega_max: 20.0     # rad/s; bound on ω. Exceeding it scales v and ω together
+                      # (same path curvature), so the robot never turns in place
+  arrival:            # the mission ends when both hold
+    position_m: 0.02
+    heading_deg: 3.0
+  hybrid:             # eq. 6 / Definition 1: back into the goal from its right side
+    enabled: false
+    a_prime: 10.0     # switch parameter of the reverse region R = {x·s_d(q; a′) > ε}; > field.a
+    epsilon: 0.05     # > 0
+    delta_s: 0.5      # ≥ 0; seconds in R with forward speed before σ flips to −1
+
+sim:                  # `robotd sim`
+  dt: 0.01            # s, control period (zero-order hold, exact unicycle integration)
+  duration_s: 20.0    # s, mission timeout in simulated time
+  seed: 0             # for simulated noise (same config + seed ⇒ same log)

@@ -1,0 +1,52 @@
+"""Seeded Monte Carlo: random sphere worlds × random starts and goals (spec: almost-global convergence)."""
+
+import math
+import random
+
+from robotd.controller import Controller, ControllerParams
+from robotd.field import ReferenceField
+from robotd.sim import simulate
+from robotd.worldgen import random_free_pose, random_sphere_world
+
+RUNS = 300
+
+
+def classify(field: ReferenceField, x: float, y: float) -> str:
+    """Why a run ended away from the goal: the critical point of φ it stalled at."""
+    qx, qy = field.to_goal(x, y)
+    _, gx, gy, hxx, hxy, hyy = field.potential.derivs(x, y)
+    tr, det = hxx + hyy, hxx * hyy - hxy * hxy
+    if math.hypot(gx, gy) > 0.05:
+        return "moving"
+    if det < 0:
+        return "saddle"
+    return "local minimum" if tr > 0 else "local maximum"
+
+
+def test_random_worlds_never_collide_and_almost_always_arrive():
+    rng = random.Random(20261213)
+    outcomes: dict[str, int] = {}
+    explained: dict[str, int] = {}
+    min_clear = math.inf
+    for _ in range(RUNS):
+        n = rng.randint(1, 4)
+        world = random_sphere_world(rng, n)
+        goal = random_free_pose(rng, world, 0.1)
+        start = random_free_pose(rng, world, 0.08)
+        # κ grows with clutter: κ = 2 has spurious minima with 3–4 obstacles, and a large
+        # κ flattens φ until the obstacles are felt only micrometres from their surface.
+        kappa = 2.0 + 0.5 * n
+        field = ReferenceField(world.potential(goal, kappa), (goal.x, goal.y, goal.theta), 0.5)
+        res = simulate(world, goal, start, Controller(field, ControllerParams()), 0.01, 40.0)
+        outcomes[res.reason] = outcomes.get(res.reason, 0) + 1
+        min_clear = min(min_clear, res.min_clearance_m)
+        if not res.arrived:
+            why = classify(field, res.final.x, res.final.y)
+            explained[why] = explained.get(why, 0) + 1
+    rate = outcomes.get("arrived", 0) / RUNS
+    print(f"\nrandom worlds: {RUNS} runs, arrival rate {rate:.1%}, outcomes {outcomes}, "
+          f"non-arrivals stalled at {explained}, min clearance {min_clear:.2e} m")
+    assert outcomes.get("fault", 0) == 0 and min_clear > 0
+    assert rate >= 0.95
+    # every non-arrival is a stall at a critical point of φ, not a controller failure
+    assert explained.get("moving", 0) == 0
