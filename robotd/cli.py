@@ -100,6 +100,83 @@ def sim(
     raise typer.Exit(EXIT_ARRIVED if res.arrived else EXIT_NOT_ARRIVED)
 
 
+def parse_goal(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise fail(f"--goal: expected X,Y,THETA_DEG (e.g. 0.5,0.5,-134.5), got {text!r}") from None
+    return x, y, th
+
+
+class ProgressLine:
+    """One live status line on stderr: rewritten in place on a terminal, a line a second otherwise."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.last = -1e9
+
+    def __call__(self, p) -> None:
+        if not self.enabled:
+            return
+        if not self.tty and p.t - self.last < 1.0 and p.state == "running":
+            return
+        self.last = p.t
+        line = (f"t={p.t:6.2f}s  dist={p.distance_m:6.3f} m  heading err={p.heading_error_deg:7.2f}°  "
+                f"σ={p.sigma:+d}  loop={p.rate_hz:6.1f} Hz  {p.state}")
+        sys.stderr.write(("\r" + line + "\x1b[K") if self.tty else line + "\n")
+        if self.tty and p.state != "running":
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+@app.command()
+def run(
+    config: ConfigArg,
+    goal: Annotated[str | None, typer.Option(help="Override the goal pose: X,Y,THETA_DEG (world frame).")] = None,
+    speed: Annotated[float, typer.Option(help="Run the clock N× faster (only with simulated adapters).")] = 1.0,
+    as_json: JsonOpt = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+) -> None:
+    """Run one mission with the configured pose source and drive, then exit.
+
+    The wheels are stopped — and the stop confirmed — on arrival, timeout, stale pose,
+    pose outside free space, any adapter or controller fault, SIGINT and SIGTERM.
+    Exit 0 arrived, 1 not arrived, 2 bad config or usage, 130/143 after SIGINT/SIGTERM.
+    """
+    from robotd import runtime
+    from robotd.world import Pose
+
+    cfg = load_config(config)
+    if speed <= 0:
+        raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    if goal is not None:
+        try:
+            cfg = config_mod.with_goal(cfg, Pose.from_deg(*parse_goal(goal)))
+        except ConfigError as e:
+            raise fail(str(e)) from None
+    try:
+        summary, code = runtime.run_mission(cfg, speed, ProgressLine(not quiet))
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        fp = summary["final_pose"]
+        lp = summary["loop"]
+        pose = f"({fp['x']:.4f}, {fp['y']:.4f}, {fp['theta_deg']:.2f}°)" if fp else "none received"
+        typer.echo(
+            f"{summary['reason']}{' — ' + summary['detail'] if 'detail' in summary else ''} after "
+            f"{summary['duration_s']:.2f} s\n"
+            f"  final pose     {pose}\n"
+            f"  loop           {lp['rate_hz']:.1f} Hz, {lp['ticks']} ticks, lateness p50/p99/max "
+            f"{lp['lateness_p50_ms']:.3f}/{lp['lateness_p99_ms']:.3f}/{lp['lateness_max_ms']:.3f} ms, "
+            f"{lp['overruns']} overruns\n"
+            f"  wheels         {'stopped (confirmed)' if summary['stopped'] else 'STOP NOT CONFIRMED'}"
+        )
+    raise typer.Exit(code)
+
+
 def main() -> None:
     try:
         app()

@@ -15,6 +15,8 @@ import yaml
 
 from robotd.controller import Controller, ControllerParams
 from robotd.field import ReferenceField
+from robotd.limits import Limits
+from robotd.loop import LoopParams
 from robotd.schema import ConfigError, Node
 from robotd.world import Circle, Pose, World
 
@@ -38,7 +40,14 @@ class Config:
     a: float
     controller: ControllerParams
     sim: SimParams
-    sections: dict[str, Node] = field(default_factory=dict)  # left for later layers to read
+    limits: Limits = field(default_factory=Limits)
+    loop: LoopParams = field(default_factory=LoopParams)
+    pose_source: dict[str, Any] = field(default_factory=lambda: {"type": "sim"})
+    drive: dict[str, Any] = field(default_factory=lambda: {"type": "mock"})
+
+    def adapter_node(self, which: str) -> Node:
+        """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
+        return Node(dict(getattr(self, which)), which)
 
     def reference_field(self, goal: Pose | None = None) -> ReferenceField:
         g = goal or self.goal
@@ -63,7 +72,7 @@ def _circle(n: Node, what: str) -> Circle:
     return c
 
 
-def parse(data: Any, path: str = "<config>", *, extra_sections: tuple[str, ...] = ()) -> Config:
+def parse(data: Any, path: str = "<config>") -> Config:
     top = Node(data, "")
     robot = top.section("robot")
     robot_id = robot.string("id", "robot1")
@@ -108,8 +117,30 @@ def parse(data: Any, path: str = "<config>", *, extra_sections: tuple[str, ...] 
 
     s = top.section("sim")
     sim = SimParams(s.number("dt", 0.01, gt=0, le=0.1), s.number("duration_s", 20.0, gt=0), s.integer("seed", 0, ge=0))
-    sections = {name: top.section(name) for name in extra_sections}
     s.done()
+
+    lim = top.section("limits")
+    limits = Limits(
+        v_max=lim.number("v_max", 0.5, gt=0),
+        omega_max=lim.number("omega_max", 3.0, gt=0),
+        accel_max=lim.number("accel_max", 1.0, gt=0),
+        alpha_max=lim.number("alpha_max", 8.0, gt=0),
+    )
+    lim.done()
+    lp = top.section("loop")
+    loop = LoopParams(
+        rate_hz=lp.number("rate_hz", 100.0, ge=1, le=2000),
+        pose_timeout_s=lp.number("pose_timeout_s", 0.1, gt=0),
+        startup_timeout_s=lp.number("startup_timeout_s", 2.0, gt=0),
+        mission_timeout_s=lp.number("mission_timeout_s", 60.0, gt=0),
+    )
+    lp.done()
+    adapters = {}
+    for name, default in (("pose_source", "sim"), ("drive", "mock")):
+        n = top.section(name)
+        raw = dict(n.data)
+        raw.setdefault("type", default)
+        adapters[name] = raw
     top.done()
 
     points = {"goal": goal}
@@ -118,7 +149,8 @@ def parse(data: Any, path: str = "<config>", *, extra_sections: tuple[str, ...] 
     probs = world.problems(points)
     if probs:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
-    return Config(path, data, robot_id, world, goal, start, kappa, a, params, sim, sections)
+    return Config(path, data, robot_id, world, goal, start, kappa, a, params, sim, limits, loop,
+                  adapters["pose_source"], adapters["drive"])
 
 
 class MultiConfigError(ConfigError):
@@ -132,7 +164,7 @@ class MultiConfigError(ConfigError):
         return "\n".join(f"{p}: {m}" for p, m in self.problems)
 
 
-def load(path: str | Path, *, extra_sections: tuple[str, ...] = ()) -> Config:
+def load(path: str | Path) -> Config:
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -146,4 +178,14 @@ def load(path: str | Path, *, extra_sections: tuple[str, ...] = ()) -> Config:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError("", f"{p}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
-    return parse(data, str(p), extra_sections=extra_sections)
+    return parse(data, str(p))
+
+
+def with_goal(cfg: Config, goal: Pose, path: str = "--goal") -> Config:
+    """The same config aimed at another goal, checked like the configured one."""
+    from dataclasses import replace
+
+    probs = [(path, m) for p, m in cfg.world.problems({"goal": goal}) if p == "goal" or "goal" in m]
+    if probs:
+        raise ConfigError(*probs[0])
+    return replace(cfg, goal=goal)

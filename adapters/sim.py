@@ -1,0 +1,169 @@
+"""Simulation adapters: a ``sim`` pose source and a ``mock`` drive sink sharing one
+simulated robot (unicycle plus what a real base does: actuator lag, wheel slip on
+turns, pose noise and latency — all off by default).
+
+The robot is advanced lazily to the clock's current time whenever either adapter
+touches it, so both see one consistent world at any ``--speed``.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+import random
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+
+from robotd.adapters import AdapterContext, PoseSample
+from robotd.clock import Clock
+from robotd.schema import ConfigError, Node
+from robotd.sim import unicycle_step
+
+SUBSTEP = 0.001  # s of simulated time per integration step
+
+
+@dataclass
+class BaseModel:
+    lag_s: float = 0.0  # first-order actuator time constant
+    slip: float = 0.0  # fraction of commanded turn rate lost to skid (0..1)
+
+
+class SimRobot:
+    """Ground truth. Commands go in through :meth:`command`, poses come out of :meth:`pose`."""
+
+    def __init__(self, clock: Clock, x: float, y: float, theta: float, model: BaseModel | None = None):
+        self.clock = clock
+        self.x, self.y, self.theta = x, y, theta
+        self.model = model or BaseModel()
+        self.cmd = (0.0, 0.0)
+        self.actual = (0.0, 0.0)
+        self.t = clock.now()
+
+    def advance(self) -> None:
+        now = self.clock.now()
+        m = self.model
+        while self.t < now:
+            dt = min(SUBSTEP, now - self.t)
+            v, w = self.actual
+            if m.lag_s > 0:
+                k = 1.0 - math.exp(-dt / m.lag_s)
+                v += k * (self.cmd[0] - v)
+                w += k * (self.cmd[1] - w)
+            else:
+                v, w = self.cmd
+            self.actual = (v, w)
+            self.x, self.y, self.theta = unicycle_step(self.x, self.y, self.theta, v, w * (1.0 - m.slip), dt)
+            self.t += dt
+
+    def command(self, v: float, w: float) -> None:
+        self.advance()
+        self.cmd = (v, w)
+
+    def pose(self) -> tuple[float, float, float]:
+        self.advance()
+        return self.x, self.y, self.theta
+
+
+def shared_robot(ctx: AdapterContext) -> SimRobot:
+    robot = ctx.shared.get("sim_robot")
+    if robot is None:
+        if ctx.start is None:
+            raise ConfigError("start", "missing (the simulated robot needs a start pose)")
+        robot = SimRobot(ctx.clock, ctx.start.x, ctx.start.y, ctx.start.theta)
+        ctx.shared["sim_robot"] = robot
+    return robot
+
+
+class SimPoseSource:
+    simulated = True
+
+    def __init__(self, robot: SimRobot, clock: Clock, rate_hz: float, noise_m: float, noise_deg: float,
+                 latency_s: float, seed: int):
+        self.robot, self.clock = robot, clock
+        self.period = 1.0 / rate_hz
+        self.noise_m, self.noise = noise_m, math.radians(noise_deg)
+        self.latency = latency_s
+        self.rng = random.Random(seed)
+        self.paused = False  # tests: simulate a dead stream
+
+    async def open(self) -> None:
+        pass
+
+    async def close(self) -> None:
+        pass
+
+    async def poses(self) -> AsyncIterator[PoseSample]:
+        pending: collections.deque[PoseSample] = collections.deque()
+        t = self.clock.now()
+        while True:
+            x, y, th = self.robot.pose()
+            if self.noise_m or self.noise:
+                x += self.rng.gauss(0.0, self.noise_m)
+                y += self.rng.gauss(0.0, self.noise_m)
+                th += self.rng.gauss(0.0, self.noise)
+            if not self.paused:
+                pending.append(PoseSample(t, x, y, th))
+            while pending and pending[0].t + self.latency <= t:
+                yield pending.popleft()
+            t += self.period
+            await self.clock.sleep_until(t)
+
+
+class MockDrive:
+    """Records every call as (clock time, name, v, ω, true x, y, θ); ``stop`` is confirmed
+    at once. With ``record: PATH`` the record is written there as JSON lines on close,
+    so a test can see what a daemon in another process told the wheels."""
+
+    simulated = True
+
+    def __init__(self, robot: SimRobot, clock: Clock, record: str | None = None):
+        self.robot, self.clock = robot, clock
+        self.record = record
+        self.calls: list[tuple[float, str, float, float, float, float, float]] = []
+        self.fail_on_send: Exception | None = None  # tests: inject an adapter fault
+
+    async def open(self) -> None:
+        pass
+
+    async def send(self, v: float, omega: float) -> None:
+        if self.fail_on_send is not None:
+            raise self.fail_on_send
+        self.robot.command(v, omega)
+        self.calls.append((self.clock.now(), "send", v, omega, *self.robot.pose()))
+
+    async def stop(self) -> None:
+        self.robot.command(0.0, 0.0)
+        self.calls.append((self.clock.now(), "stop", 0.0, 0.0, *self.robot.pose()))
+
+    async def close(self) -> None:
+        if self.record:
+            with open(self.record, "w", encoding="utf-8") as fh:
+                for c in self.calls:
+                    fh.write(json.dumps(c) + "\n")
+
+    @property
+    def stopped(self) -> bool:
+        return bool(self.calls) and self.calls[-1][1] == "stop"
+
+
+def create_source(opts: Node, ctx: AdapterContext) -> SimPoseSource:
+    robot = shared_robot(ctx)
+    return SimPoseSource(
+        robot,
+        ctx.clock,
+        rate_hz=opts.number("rate_hz", 100.0, gt=0),
+        noise_m=opts.number("noise_m", 0.0, ge=0),
+        noise_deg=opts.number("noise_deg", 0.0, ge=0),
+        latency_s=opts.number("latency_s", 0.0, ge=0),
+        seed=ctx.seed,
+    )
+
+
+def create_sink(opts: Node, ctx: AdapterContext) -> MockDrive:
+    robot = shared_robot(ctx)
+    robot.model = BaseModel(lag_s=opts.number("lag_s", 0.0, ge=0), slip=opts.number("slip", 0.0, ge=0, lt=1))
+    record = opts.raw("record", None)
+    if record is not None and not isinstance(record, str):
+        raise ConfigError("drive.record", f"expected a file path, got {record!r}")
+    return MockDrive(robot, ctx.clock, record)

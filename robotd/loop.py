@@ -1,0 +1,252 @@
+"""The fixed-rate control loop and its safety layer.
+
+Per tick: take the latest pose → safety checks → controller → limits → sink.
+The compute part is synchronous and does no I/O; the sink is awaited after it.
+Whatever ends the loop — arrival, timeout, a fault in any stage, a signal — the
+sink's ``stop()`` is awaited before :meth:`ControlLoop.run` returns.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from robotd.adapters import DriveSink, PoseSample, PoseSource
+from robotd.angles import wrap
+from robotd.clock import Clock, TickSchedule
+from robotd.controller import Controller
+from robotd.limits import Limits
+from robotd.mission import Mission, State
+from robotd.world import Pose, World
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    rate_hz: float = 100.0
+    pose_timeout_s: float = 0.1
+    startup_timeout_s: float = 2.0  # no first pose by then is a fault
+    mission_timeout_s: float = 60.0
+    stop_timeout_s: float = 2.0  # a sink that cannot confirm a stop by then is reported
+
+
+def percentile(sorted_vals: list[float], q: float) -> float:
+    if not sorted_vals:
+        return 0.0
+    return sorted_vals[min(len(sorted_vals) - 1, int(q * (len(sorted_vals) - 1) + 0.5))]
+
+
+@dataclass
+class LoopStats:
+    lateness: list[float] = field(default_factory=list)
+    compute: list[float] = field(default_factory=list)
+    pose_age: list[float] = field(default_factory=list)
+    ticks: int = 0
+    overruns: int = 0
+    elapsed: float = 0.0
+
+    def summary(self) -> dict:
+        lat = sorted(self.lateness)
+        comp = sorted(self.compute)
+        age = sorted(self.pose_age)
+        ms = 1000.0
+        return {
+            "rate_hz": self.ticks / self.elapsed if self.elapsed > 0 else 0.0,
+            "ticks": self.ticks,
+            "lateness_p50_ms": percentile(lat, 0.5) * ms,
+            "lateness_p99_ms": percentile(lat, 0.99) * ms,
+            "lateness_max_ms": (lat[-1] if lat else 0.0) * ms,
+            "overruns": self.overruns,
+            "compute_p50_ms": percentile(comp, 0.5) * ms,
+            "compute_p99_ms": percentile(comp, 0.99) * ms,
+            "pose_age_p50_ms": percentile(age, 0.5) * ms,
+            "pose_age_p99_ms": percentile(age, 0.99) * ms,
+        }
+
+
+@dataclass
+class Progress:
+    t: float
+    distance_m: float
+    heading_error_deg: float
+    sigma: int
+    rate_hz: float
+    state: str
+
+
+class ControlLoop:
+    def __init__(
+        self,
+        world: World,
+        goal: Pose,
+        controller: Controller,
+        limits: Limits,
+        source: PoseSource,
+        sink: DriveSink,
+        clock: Clock,
+        params: LoopParams,
+        on_progress: Callable[[Progress], None] | None = None,
+    ):
+        self.world, self.goal, self.controller, self.limits = world, goal, controller, limits
+        self.source, self.sink, self.clock, self.p = source, sink, clock, params
+        self.on_progress = on_progress
+        self.mission = Mission()
+        self.stats = LoopStats()
+        self.latest: PoseSample | None = None
+        self.last_used: PoseSample | None = None
+        self.min_clearance = math.inf
+        self.stopped = False  # the sink confirmed a stop after the last command
+        self.stop_confirmed_at_end = False
+        self.events: list[tuple[float, str]] = []
+        self._stop_request: tuple[str, str] | None = None
+        self._wake = asyncio.Event()
+        self._source_error: BaseException | None = None
+        self._prev = (0.0, 0.0)
+        self._sigma = 1
+
+    # --- control from outside ----------------------------------------------------
+    def request_stop(self, reason: str = "aborted", detail: str = "") -> None:
+        """Ask the loop to stop the wheels and end the mission at the next tick (signal-safe)."""
+        self._stop_request = (reason, detail)
+
+    # --- pose intake (I/O task, never inside a tick) ------------------------------
+    async def _consume(self) -> None:
+        try:
+            async for p in self.source.poses():
+                self.latest = p
+        except asyncio.CancelledError:
+            raise
+        except BaseException as e:  # noqa: BLE001 — any adapter failure is a fault, reported below
+            self._source_error = e
+
+    async def _stop_wheels(self) -> None:
+        if not self.stopped:
+            await asyncio.wait_for(self.sink.stop(), self.p.stop_timeout_s)
+            self.stopped = True
+            self._prev = (0.0, 0.0)
+
+    def _event(self, now: float, what: str) -> None:
+        self.events.append((now, what))
+
+    # --- the tick -------------------------------------------------------------------
+    def _decide(self, now: float, t_mission: float) -> tuple[float, float] | None:
+        """Pure compute: None means "wheels stopped this tick" (the mission may have ended)."""
+        m = self.mission
+        if self._stop_request is not None:
+            m.finish(State.ABORTED, *self._stop_request)
+            return None
+        if self._source_error is not None:
+            e = self._source_error
+            m.finish(State.FAULTED, "fault", f"pose source: {type(e).__name__}: {e}")
+            return None
+        if t_mission > self.p.mission_timeout_s:
+            m.finish(State.ABORTED, "timeout", f"mission timeout {self.p.mission_timeout_s:g} s")
+            return None
+        pose = self.latest
+        if pose is None:
+            if t_mission > self.p.startup_timeout_s:
+                m.finish(State.FAULTED, "fault", f"no pose within {self.p.startup_timeout_s:g} s of start")
+            return None
+        age = now - pose.t
+        self.stats.pose_age.append(age)
+        if age > self.p.pose_timeout_s:
+            if not self.stopped:
+                self._event(now, f"stale pose ({age * 1000:.0f} ms old): wheels stopped")
+            return None
+        self.last_used = pose
+        clear = self.world.clearance(pose.x, pose.y)
+        self.min_clearance = min(self.min_clearance, clear)
+        if clear <= 0.0:
+            m.finish(State.FAULTED, "fault", f"pose ({pose.x:.3f}, {pose.y:.3f}) is outside free space")
+            return None
+        cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
+        self._sigma = cmd.sigma
+        if cmd.arrived:
+            m.finish(State.ARRIVED, "arrived")
+            return None
+        return self.limits.apply(cmd.v, cmd.omega, *self._prev, 1.0 / self.p.rate_hz)
+
+    async def run(self) -> None:
+        clock, st = self.clock, self.stats
+        period = 1.0 / self.p.rate_hz
+        await self.sink.open()
+        await self.source.open()
+        consumer = asyncio.ensure_future(self._consume())
+        t0 = clock.now()
+        sched = TickSchedule(t0, period)
+        self.mission.start()
+        next_progress = t0 + 0.25 * clock.speed
+        try:
+            while not self.mission.done:
+                deadline = sched.deadline
+                await clock.sleep_until(deadline)
+                now = clock.now()
+                st.lateness.append(now - deadline)
+                c0 = time.perf_counter()
+                try:
+                    cmd = self._decide(now, now - t0)
+                except Exception as e:  # noqa: BLE001 — a bug or bad number in any stage stops the wheels
+                    self.mission.finish(State.FAULTED, "fault", f"controller: {type(e).__name__}: {e}")
+                    cmd = None
+                st.compute.append(time.perf_counter() - c0)
+                st.ticks += 1
+                if cmd is None:
+                    await self._stop_wheels()
+                else:
+                    try:
+                        await self.sink.send(*cmd)
+                    except Exception as e:  # noqa: BLE001
+                        self.mission.finish(State.FAULTED, "fault", f"drive: {type(e).__name__}: {e}")
+                    else:
+                        self.stopped = False
+                        self._prev = cmd
+                if self.on_progress is not None and now >= next_progress:
+                    next_progress = now + 0.25 * clock.speed
+                    self.on_progress(self.progress(now - t0))
+                sched.advance(clock.now())
+        finally:
+            st.elapsed = clock.now() - t0
+            st.overruns = sched.overruns
+            consumer.cancel()
+            try:
+                await consumer
+            except asyncio.CancelledError:
+                pass
+            try:
+                self.stopped = False  # always confirm a final stop, whatever was sent before
+                await self._stop_wheels()
+                self.stop_confirmed_at_end = True
+            finally:
+                await self.source.close()
+                await self.sink.close()
+        if self.on_progress is not None:
+            self.on_progress(self.progress(st.elapsed))
+
+    def progress(self, t: float) -> Progress:
+        p = self.last_used
+        d = h = math.nan
+        if p is not None:
+            d = math.hypot(p.x - self.goal.x, p.y - self.goal.y)
+            h = math.degrees(wrap(p.theta - self.goal.theta))
+        rate = self.stats.ticks / t if t > 0 else 0.0
+        return Progress(t, d, h, self._sigma, rate, self.mission.state.value)
+
+    def summary(self) -> dict:
+        p = self.last_used or self.latest
+        out: dict = {"arrived": self.mission.state is State.ARRIVED, "reason": self.mission.reason or "aborted"}
+        if self.mission.detail:
+            out["detail"] = self.mission.detail
+        if p is not None:
+            out["final_pose"] = {"x": p.x, "y": p.y, "theta_deg": math.degrees(p.theta)}
+            out["position_error_m"] = math.hypot(p.x - self.goal.x, p.y - self.goal.y)
+            out["heading_error_deg"] = abs(math.degrees(wrap(p.theta - self.goal.theta)))
+        else:
+            out["final_pose"] = None
+            out["position_error_m"] = out["heading_error_deg"] = None
+        out["min_clearance_m"] = self.min_clearance if math.isfinite(self.min_clearance) else None
+        out["duration_s"] = self.stats.elapsed
+        out["loop"] = self.stats.summary()
+        out["stopped"] = self.stop_confirmed_at_end
+        return out
