@@ -47,7 +47,35 @@ controller:
     epsilon: 0.05     # > 0
     delta_s: 0.5      # ≥ 0; seconds in R with forward speed before σ flips to −1
 
+limits:               # `robotd run`: applied between controller and drive
+  v_max: 0.5          # m/s
+  omega_max: 3.0      # rad/s
+  accel_max: 1.0      # m/s²
+  alpha_max: 8.0      # rad/s²
+                      # v and ω are scaled by one common factor (same path curvature);
+                      # only when no common factor meets the acceleration bounds from
+                      # the previous command is each axis rate-limited on its own
+
+loop:                 # `robotd run`
+  rate_hz: 100        # fixed tick rate, absolute deadlines (1..2000)
+  pose_timeout_s: 0.1 # a pose older than this stops the wheels until a fresh one arrives
+  startup_timeout_s: 2.0   # no pose at all by then: fault
+  mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1
+
+pose_source:          # `robotd run`: which installed pose source, and its options
+  type: sim           # entry point in group robotd.pose_sources; an unknown name lists the installed ones
+  rate_hz: 100        # sim: pose stream rate
+  noise_m: 0.0        # sim: Gaussian position noise (σ, m), seeded by sim.seed
+  noise_deg: 0.0      # sim: Gaussian heading noise (σ, degrees)
+  latency_s: 0.0      # sim: delivery delay of each pose
+
+drive:                # `robotd run`: which installed drive sink, and its options
+  type: mock          # entry point in group robotd.drive_sinks
+  lag_s: 0.0          # mock: first-order actuator lag of the simulated base
+  slip: 0.0           # mock: fraction of the commanded turn rate lost to skid (0 ≤ slip < 1)
+  # record: calls.jsonl   # mock: write every call (t, send|stop, v, ω, true x, y, θ) on exit
+
 sim:                  # `robotd sim`
   dt: 0.01            # s, control period (zero-order hold, exact unicycle integration)
   duration_s: 20.0    # s, mission timeout in simulated time
-  seed: 0             # for simulated noise (same config + seed ⇒ same log)
+  seed: 0             # for simulated noise, also in `robotd run` (same config + seed ⇒ same log)

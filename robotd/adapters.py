@@ -82,7 +82,8 @@ def create(group: str, node: Node, ctx: AdapterContext) -> Any:
     eps = installed(group)
     name = node.string("type", next(iter(sorted(eps)), "none"))
     if name not in eps:
-        raise ConfigError(f"{node.path}.type", f"unknown {kind} {name!r}; installed: {', '.join(sorted(eps)) or 'none'}")
+        have = ", ".join(sorted(eps)) or "none"
+        raise ConfigError(f"{node.path}.type", f"unknown {kind} {name!r}; installed: {have}")
     factory: Callable[[Node, AdapterContext], Any] = eps[name].load()
     adapter = factory(node, ctx)
     node.done()

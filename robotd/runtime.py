@@ -23,7 +23,9 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
     sink = adapters.create(adapters.DRIVE_SINKS, cfg.adapter_node("drive"), ctx)
     if speed != 1.0 and not (source.simulated and sink.simulated):
         real = [n for n, a in (("pose_source", source), ("drive", sink)) if not a.simulated]
-        raise ConfigError("--speed", f"only allowed when every adapter is simulated; {', '.join(real)} is real hardware")
+        raise ConfigError(
+            "--speed", f"only allowed when every adapter is simulated; {', '.join(real)} is real hardware"
+        )
     return ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
                        on_progress)
 

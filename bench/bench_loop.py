@@ -1,0 +1,54 @@
+"""Control loop timing: N seconds at R Hz with the sim source and mock sink, in real time.
+
+    python bench/bench_loop.py [--seconds 60] [--rate 200] [--uvloop]
+
+Reports lateness p50/p99/max, overruns and the daemon's CPU use. The mission is
+made endless (a negative arrival tolerance) so the loop runs for the whole period.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import resource
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from robotd import config, runtime
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--rate", type=float, default=200.0)
+    ap.add_argument("--uvloop", action="store_true", help="use uvloop's event loop (pip install uvloop)")
+    args = ap.parse_args()
+    cfg = config.load(ROOT / "configs" / "sim.yaml")
+    cfg = replace(
+        cfg,
+        controller=replace(cfg.controller, arrive_position_m=-1.0),
+        loop=replace(cfg.loop, rate_hz=args.rate, mission_timeout_s=args.seconds),
+    )
+    loop = runtime.build(cfg, 1.0)
+    r0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
+    if args.uvloop:
+        import uvloop
+
+        uvloop.run(runtime.run_loop(loop))
+    else:
+        asyncio.run(runtime.run_loop(loop))
+    r1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    s = loop.summary()["loop"]
+    s["cpu_percent_of_one_core"] = 100.0 * cpu / (w1 - w0)
+    s["overrun_fraction"] = s["overruns"] / max(s["ticks"], 1)
+    s["event_loop"] = "uvloop" if args.uvloop else "asyncio"
+    print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
