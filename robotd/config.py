@@ -17,6 +17,7 @@ from robotd.controller import Controller, ControllerParams
 from robotd.field import ReferenceField
 from robotd.limits import Limits
 from robotd.loop import LoopParams
+from robotd.outliers import GateParams
 from robotd.schema import ConfigError, Node
 from robotd.world import Circle, Pose, World
 
@@ -44,6 +45,7 @@ class Config:
     loop: LoopParams = field(default_factory=LoopParams)
     pose_source: dict[str, Any] = field(default_factory=lambda: {"type": "sim"})
     drive: dict[str, Any] = field(default_factory=lambda: {"type": "mock"})
+    outliers: GateParams | None = field(default_factory=GateParams)
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -133,8 +135,22 @@ def parse(data: Any, path: str = "<config>") -> Config:
         pose_timeout_s=lp.number("pose_timeout_s", 0.1, gt=0),
         startup_timeout_s=lp.number("startup_timeout_s", 2.0, gt=0),
         mission_timeout_s=lp.number("mission_timeout_s", 60.0, gt=0),
+        resume_after_stale=lp.boolean("resume_after_stale", True),
     )
     lp.done()
+    og = top.section("outliers")
+    gate: GateParams | None = GateParams(
+        v_max=og.number("v_max", 1.5 * limits.v_max + 0.5, gt=0),
+        omega_max=og.number("omega_max", 1.5 * limits.omega_max + 2.0, gt=0),
+        noise_m=og.number("noise_m", 0.005, ge=0),
+        noise_rad=math.radians(og.number("noise_deg", 1.0, ge=0)),
+        k_sigma=og.number("k_sigma", 4.0, gt=0),
+        confirm=og.integer("confirm_frames", 5, ge=1),
+        reacquire=og.integer("reacquire_frames", 25, ge=2),
+    )
+    if not og.boolean("enabled", True):
+        gate = None
+    og.done()
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)
@@ -150,7 +166,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
     if probs:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     return Config(path, data, robot_id, world, goal, start, kappa, a, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"])
+                  adapters["pose_source"], adapters["drive"], gate)
 
 
 class MultiConfigError(ConfigError):

@@ -20,6 +20,7 @@ from robotd.clock import Clock, TickSchedule
 from robotd.controller import Controller
 from robotd.limits import Limits
 from robotd.mission import Mission, State
+from robotd.outliers import OutlierGate
 from robotd.world import Pose, World
 
 
@@ -30,6 +31,7 @@ class LoopParams:
     startup_timeout_s: float = 2.0  # no first pose by then is a fault
     mission_timeout_s: float = 60.0
     stop_timeout_s: float = 2.0  # a sink that cannot confirm a stop by then is reported
+    resume_after_stale: bool = True  # False: a stale pose aborts the mission instead of holding
 
 
 def percentile(sorted_vals: list[float], q: float) -> float:
@@ -88,10 +90,13 @@ class ControlLoop:
         clock: Clock,
         params: LoopParams,
         on_progress: Callable[[Progress], None] | None = None,
+        gate: OutlierGate | None = None,
     ):
         self.world, self.goal, self.controller, self.limits = world, goal, controller, limits
         self.source, self.sink, self.clock, self.p = source, sink, clock, params
         self.on_progress = on_progress
+        self.gate = gate
+        self.raw_count = 0
         self.mission = Mission()
         self.stats = LoopStats()
         self.latest: PoseSample | None = None
@@ -105,6 +110,7 @@ class ControlLoop:
         self._source_error: BaseException | None = None
         self._prev = (0.0, 0.0)
         self._sigma = 1
+        self._stale = False
 
     # --- control from outside ----------------------------------------------------
     def request_stop(self, reason: str = "aborted", detail: str = "") -> None:
@@ -115,6 +121,11 @@ class ControlLoop:
     async def _consume(self) -> None:
         try:
             async for p in self.source.poses():
+                self.raw_count += 1
+                if self.gate is not None:
+                    p = self.gate.update(p)
+                    if p is None:
+                        continue
                 self.latest = p
         except asyncio.CancelledError:
             raise
@@ -152,9 +163,15 @@ class ControlLoop:
         age = now - pose.t
         self.stats.pose_age.append(age)
         if age > self.p.pose_timeout_s:
-            if not self.stopped:
-                self._event(now, f"stale pose ({age * 1000:.0f} ms old): wheels stopped")
+            if not self.p.resume_after_stale:
+                m.finish(State.ABORTED, "aborted", f"stale pose ({age * 1000:.0f} ms old); resume_after_stale is off")
+            elif not self._stale:
+                self._stale = True
+                self._event(now, f"stale pose ({age * 1000:.0f} ms old): wheels stopped, waiting for poses")
             return None
+        if self._stale:
+            self._stale = False
+            self._event(now, "pose stream resumed: mission continues")
         self.last_used = pose
         clear = self.world.clearance(pose.x, pose.y)
         self.min_clearance = min(self.min_clearance, clear)
@@ -248,5 +265,15 @@ class ControlLoop:
         out["min_clearance_m"] = self.min_clearance if math.isfinite(self.min_clearance) else None
         out["duration_s"] = self.stats.elapsed
         out["loop"] = self.stats.summary()
+        pose = {"received": self.raw_count}
+        if self.gate is not None:
+            g = self.gate
+            pose.update(rejected=g.rejected, reacquired=g.reacquired)
+        diag = getattr(self.source, "diagnostics", None)
+        if callable(diag):
+            pose["source"] = diag()
+        out["pose"] = pose
+        if self.events:
+            out["events"] = [f"t={t:.3f}s {e}" for t, e in self.events]
         out["stopped"] = self.stop_confirmed_at_end
         return out

@@ -11,6 +11,7 @@ from robotd.adapters import AdapterContext
 from robotd.clock import ScaledClock
 from robotd.config import Config
 from robotd.loop import ControlLoop, Progress
+from robotd.outliers import OutlierGate
 from robotd.schema import ConfigError
 
 SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -26,8 +27,9 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
         raise ConfigError(
             "--speed", f"only allowed when every adapter is simulated; {', '.join(real)} is real hardware"
         )
+    gate = OutlierGate(cfg.outliers) if cfg.outliers is not None else None
     return ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
-                       on_progress)
+                       on_progress, gate)
 
 
 async def run_loop(loop: ControlLoop) -> int | None:

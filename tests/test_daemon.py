@@ -99,6 +99,7 @@ class ScriptedSource:
 def test_pose_inside_an_obstacle_stops_and_faults():
     loop = runtime.build(cfg(), speed=4)
     loop.source = ScriptedSource(loop.clock, [(0.5, 0.7, 0.0)] * 5 + [(0.4, 0.4, 0.0)])
+    loop.gate = None  # the jump would be rejected as a spike; here the free-space check is under test
     run(loop)
     assert loop.mission.state is State.FAULTED and "outside free space" in loop.mission.detail
     assert kinds(loop.sink)[-1] == "stop" and loop.summary()["stopped"]
