@@ -131,6 +131,7 @@ class ViconUdpSource(asyncio.DatagramProtocol):
         self._q: asyncio.Queue[PoseSample] = asyncio.Queue(queue_size)
         self.transport: asyncio.DatagramTransport | None = None
         self.bound: tuple[str, int] | None = None
+        self.opened = asyncio.Event()  # set once bound: an emitter can learn the port
 
     # --- asyncio protocol -------------------------------------------------------
     def datagram_received(self, data: bytes, addr) -> None:  # noqa: ANN001
@@ -183,6 +184,7 @@ class ViconUdpSource(asyncio.DatagramProtocol):
         self.transport, _ = await loop.create_datagram_endpoint(lambda: self, local_addr=(self.host, self.port),
                                                                 family=fam)
         self.bound = self.transport.get_extra_info("sockname")[:2]
+        self.opened.set()
 
     async def poses(self) -> AsyncIterator[PoseSample]:
         while True:

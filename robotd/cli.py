@@ -177,6 +177,58 @@ def run(
     raise typer.Exit(code)
 
 
+@app.command("vicon-emit")
+def vicon_emit(
+    to: Annotated[str, typer.Option(help="Destination HOST:PORT (loopback only).")] = "127.0.0.1:51001",
+    object_name: Annotated[str, typer.Option("--object", help="Vicon object name.")] = "robot1",
+    pose: Annotated[str, typer.Option(help="Pose to stream, X,Y,THETA_DEG in the mocap frame (m, deg).")] = "0,0,0",
+    rate: Annotated[float, typer.Option(help="Frames per second.")] = 100.0,
+    duration: Annotated[float, typer.Option(help="Seconds to stream (0 = until Ctrl-C).")] = 0.0,
+    spike_prob: Annotated[float, typer.Option(help="Per-frame probability of a spike event.")] = 0.0,
+    startup_burst: Annotated[int, typer.Option(help="Spiked frames at start-up (paper Fig. 9).")] = 0,
+    drop_prob: Annotated[float, typer.Option(help="Per-frame drop probability.")] = 0.0,
+    dup_prob: Annotated[float, typer.Option(help="Per-frame duplicate probability.")] = 0.0,
+    reorder_prob: Annotated[float, typer.Option(help="Per-frame probability of swapping with the next.")] = 0.0,
+    garbage_prob: Annotated[float, typer.Option(help="Per-frame probability of an extra garbage datagram.")] = 0.0,
+    extra_objects: Annotated[int, typer.Option(help="Other objects in every frame.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the fault injection.")] = 0,
+) -> None:
+    """Stream Vicon-style UDP Object Stream datagrams of a fixed pose, with optional faults.
+
+    Test a robot's vicon_udp source without a mocap system. Only loopback destinations.
+    """
+    import asyncio
+    import math
+
+    from robotd_adapters.vicon_emit import Faults, ViconEmitter
+    from robotd_adapters.vicon_udp import parse_hostport
+
+    from robotd.clock import ScaledClock
+    from robotd.schema import ConfigError
+
+    try:
+        host, port = parse_hostport(to, "--to")
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    x, y, th = parse_goal(pose)
+    if rate <= 0:
+        raise fail(f"--rate: expected a number > 0, got {rate:g}")
+    faults = Faults(spike_prob=spike_prob, startup_burst=startup_burst, drop_prob=drop_prob, dup_prob=dup_prob,
+                    reorder_prob=reorder_prob, garbage_prob=garbage_prob, extra_objects=extra_objects)
+    try:
+        em = ViconEmitter(lambda: (x, y, math.radians(th)), object_name, (host, port), faults, seed)
+    except ValueError as e:
+        raise fail(f"--to: {e}") from None
+    typer.echo(f"streaming {object_name!r} at {rate:g} Hz to {host}:{port} (Ctrl-C to stop)", err=True)
+    try:
+        asyncio.run(em.run(ScaledClock(), rate, duration or None))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        em.close()
+    typer.echo(f"sent {em.sent} datagrams, {len(em.spiked)} spiked frames", err=True)
+
+
 def main() -> None:
     try:
         app()
