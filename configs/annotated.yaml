@@ -61,6 +61,7 @@ loop:                 # `robotd run`
   pose_timeout_s: 0.1 # a pose older than this stops the wheels until a fresh one arrives
   startup_timeout_s: 2.0   # no pose at all by then: fault
   mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1
+  resume_after_stale: true # false: a stale pose aborts the mission instead of holding until poses return
 
 pose_source:          # `robotd run`: which installed pose source, and its options
   type: sim           # entry point in group robotd.pose_sources; an unknown name lists the installed ones
@@ -68,6 +69,23 @@ pose_source:          # `robotd run`: which installed pose source, and its optio
   noise_m: 0.0        # sim: Gaussian position noise (σ, m), seeded by sim.seed
   noise_deg: 0.0      # sim: Gaussian heading noise (σ, degrees)
   latency_s: 0.0      # sim: delivery delay of each pose
+
+# pose_source:        # a Vicon Tracker "UDP Object Stream" instead of the simulation
+#   type: vicon_udp
+#   bind: 127.0.0.1:51001        # HOST:PORT to listen on (numeric IP; IPv6 as [::1]:51001)
+#   object: robot1               # the robot's object name in Tracker (≤ 24 bytes)
+#   allow_from: [127.0.0.0/8, ::1/128]   # datagrams from other addresses are dropped and counted
+#   mocap_to_world: {x: 0.0, y: 0.0, yaw_deg: 0.0, scale: 0.001}   # p_W = R(yaw)·(scale·p_mocap) + (x, y)
+
+outliers:             # `robotd run`: spike rejection between pose source and controller
+  enabled: true
+  v_max: 1.25         # m/s a pose may imply; default 1.5·limits.v_max + 0.5
+  omega_max: 6.5      # rad/s; default 1.5·limits.omega_max + 2
+  noise_m: 0.005      # σ of position measurements
+  noise_deg: 1.0      # σ of heading measurements
+  k_sigma: 4.0        # gate width in σ
+  confirm_frames: 5   # at start-up, this many mutually consistent frames before any is trusted
+  reacquire_frames: 25  # this many consistent frames that disagree with the trusted pose: re-acquire
 
 drive:                # `robotd run`: which installed drive sink, and its options
   type: mock          # entry point in group robotd.drive_sinks
