@@ -97,6 +97,7 @@ class ControlLoop:
         self.on_progress = on_progress
         self.gate = gate
         self.raw_count = 0
+        self.raw_latest: PoseSample | None = None
         self.mission = Mission()
         self.stats = LoopStats()
         self.latest: PoseSample | None = None
@@ -122,6 +123,7 @@ class ControlLoop:
         try:
             async for p in self.source.poses():
                 self.raw_count += 1
+                self.raw_latest = p  # kept for telemetry alongside the filtered one
                 if self.gate is not None:
                     p = self.gate.update(p)
                     if p is None:

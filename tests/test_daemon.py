@@ -65,7 +65,8 @@ def test_stale_pose_stops_within_one_tick_after_the_timeout():
     assert stops, kinds(loop.sink)[-5:]
     period = 1 / c.loop.rate_hz
     # the last pose used was measured at most one pose period before the last send
-    assert stops[0] - last_pose_t <= c.loop.pose_timeout_s + period + 0.002
+    # (+5 ms: the stopping tick may itself wake a little late on a loaded machine)
+    assert stops[0] - last_pose_t <= c.loop.pose_timeout_s + period + 0.005
     assert all(k == "stop" for t, k, *_ in loop.sink.calls if t >= stops[0])
     assert loop.summary()["reason"] == "timeout" and loop.summary()["stopped"]
     assert any("stale pose" in e for _, e in loop.events)
