@@ -214,12 +214,12 @@ class ControlLoop:
                 if cmd is None:
                     await self._stop_wheels()
                 else:
+                    self.stopped = False  # before the await: a failed send may still have reached the wheels
                     try:
                         await self.sink.send(*cmd)
                     except Exception as e:  # noqa: BLE001
                         self.mission.finish(State.FAULTED, "fault", f"drive: {type(e).__name__}: {e}")
                     else:
-                        self.stopped = False
                         self._prev = cmd
                 if self.on_progress is not None and now >= next_progress:
                     next_progress = now + 0.25 * clock.speed
@@ -234,7 +234,8 @@ class ControlLoop:
             except asyncio.CancelledError:
                 pass
             try:
-                self.stopped = False  # always confirm a final stop, whatever was sent before
+                # `stopped` is True only when a stop was confirmed after the last command,
+                # so this sends one exactly when the wheels may still be moving
                 await self._stop_wheels()
                 self.stop_confirmed_at_end = True
             finally:
