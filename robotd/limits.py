@@ -3,7 +3,6 @@ keep the commanded path curvature ω/v whenever the bounds allow it."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 
@@ -39,6 +38,3 @@ class Limits:
         vs, ws = s * v, s * w
         return (min(max(vs, v_prev - dv), v_prev + dv), min(max(ws, w_prev - dw), w_prev + dw))
 
-
-def curvature(v: float, w: float) -> float:
-    return w / v if v != 0.0 else math.copysign(math.inf, w) if w != 0.0 else 0.0
