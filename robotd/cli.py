@@ -100,6 +100,54 @@ def sim(
     raise typer.Exit(EXIT_ARRIVED if res.arrived else EXIT_NOT_ARRIVED)
 
 
+@app.command()
+def check(config: ConfigArg, as_json: JsonOpt = False) -> None:
+    """Check a config and its world before running it.
+
+    Validates the config, then checks that the room-to-disk map is orientation-preserving
+    (min det Dh > 0) and that φ's only minimum is the goal (other critical points saddles).
+    Suggests a κ or λ that passes when one is too small.
+    Exit 0 valid, 1 world problems found, 2 bad config.
+    """
+    from robotd.check import run_check
+
+    cfg = load_config(config)
+    r = run_check(cfg)
+    if as_json:
+        typer.echo(json.dumps(r))
+    else:
+        lam = f", λ = {r['lambda']:g}, ρ0 = {r['rho0']:.4g}" if r["lambda"] is not None else " (sphere world)"
+        lines = [f"{config}: {'valid' if r['valid'] else 'PROBLEMS FOUND'}",
+                 f"  field          κ = {r['kappa']:g}{lam}",
+                 f"  min det Dh     {r['min_det_dh']:.4g}",
+                 "  critical points of φ:"]
+        for c in r["critical_points"]:
+            lines.append(f"    ({c['x']:8.4f}, {c['y']:8.4f})  {c['kind']}{'  (goal)' if c['goal'] else ''}")
+        lines += [f"  problem: {p}" for p in r["problems"]]
+        lines.append(f"  checked in {r['duration_s']:.2f} s")
+        typer.echo("\n".join(lines))
+    raise typer.Exit(0 if r["valid"] else 1)
+
+
+@app.command()
+def field(
+    config: ConfigArg,
+    out: Annotated[Path, typer.Option(help="PNG file to write.")] = Path("logs/field.png"),
+    grid: Annotated[int, typer.Option(help="Grid cells per side for contours and streamlines.")] = 100,
+) -> None:
+    """Draw φ's contours with the reference field's streamlines over them, the room,
+    obstacles and goal frame: what the robot will follow, before running it."""
+    from robotd import plotting
+
+    cfg = load_config(config)
+    if grid < 10:
+        raise fail(f"--grid: expected at least 10, got {grid}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig = plotting.field_figure(cfg.world, cfg.reference_field(), cfg.goal, grid, title=Path(config).name)
+    plotting.save(fig, str(out))
+    typer.echo(str(out))
+
+
 def parse_goal(text: str) -> tuple[float, float, float]:
     try:
         x, y, th = (float(v) for v in text.split(","))

@@ -19,7 +19,8 @@ from robotd.limits import Limits
 from robotd.loop import LoopParams
 from robotd.outliers import GateParams
 from robotd.schema import ConfigError, Node
-from robotd.world import Circle, Pose, World
+from robotd.shapes import Circle, Shape, Superellipse
+from robotd.world import Pose, World
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,8 @@ class Config:
     start: Pose | None
     kappa: float
     a: float
+    lam: float  # λ of the star-world map (resolved if the config says auto); unused in sphere worlds
+    rho0: float | None  # model-disk radius of the room; None = its circumscribed radius
     controller: ControllerParams
     sim: SimParams
     limits: Limits = field(default_factory=Limits)
@@ -46,6 +49,7 @@ class Config:
     pose_source: dict[str, Any] = field(default_factory=lambda: {"type": "sim"})
     drive: dict[str, Any] = field(default_factory=lambda: {"type": "mock"})
     outliers: GateParams | None = field(default_factory=GateParams)
+    lam_setting: float | None = None  # None: λ was chosen automatically
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -53,7 +57,8 @@ class Config:
 
     def reference_field(self, goal: Pose | None = None) -> ReferenceField:
         g = goal or self.goal
-        return ReferenceField(self.world.potential(g, self.kappa), (g.x, g.y, g.theta), self.a)
+        pot = self.world.potential(g, self.kappa, self.lam, self.rho0)
+        return ReferenceField(pot, (g.x, g.y, g.theta), self.a)
 
     def make_controller(self, goal: Pose | None = None) -> Controller:
         return Controller(self.reference_field(goal), self.controller)
@@ -65,13 +70,32 @@ def _pose(n: Node) -> Pose:
     return p
 
 
-def _circle(n: Node, what: str) -> Circle:
-    kind = n.string("type", "circle" if what == "obstacle" else "disk", choices=("circle", "disk"))
-    del kind
+def _shape(n: Node, what: str) -> Shape:
+    kind = n.string("type", "circle" if what == "obstacle" else "disk", choices=("circle", "disk", "superellipse"))
     cx, cy = n.point("center")
-    c = Circle(cx, cy, n.number("radius", gt=0))
+    if kind == "superellipse":
+        shape: Shape = Superellipse(cx, cy, n.number("a", gt=0), n.number("b", gt=0), n.integer("n", 2, ge=1, le=10))
+    else:
+        shape = Circle(cx, cy, n.number("radius", gt=0))
     n.done()
-    return c
+    return shape
+
+
+def _lambda_setting(f: Node) -> float | None:
+    v = f.raw("lambda", "auto")
+    if v == "auto":
+        return None
+    return f.number("lambda", gt=0)
+
+
+def resolve_lambda(world: World, goal: Pose, kappa: float, setting: float | None, rho0: float | None) -> float:
+    if setting is not None or world.is_sphere_world:
+        return setting if setting is not None else 10.0
+    lam = world.choose_lambda(goal, kappa, rho0)
+    if lam is None:
+        raise ConfigError("field.lambda", "no λ from 10 to 1e15 keeps the room-to-disk map orientation-preserving "
+                                          "here; run `robotd check` and consider field.rho0 or simpler shapes")
+    return lam
 
 
 def parse(data: Any, path: str = "<config>") -> Config:
@@ -82,9 +106,9 @@ def parse(data: Any, path: str = "<config>") -> Config:
     robot.done()
 
     w = top.section("world", required=True)
-    room = _circle(w.section("room", required=True), "room")
+    room = _shape(w.section("room", required=True), "room")
     obs_nodes = w.items("obstacles")
-    obstacles = tuple(_circle(o, "obstacle") for o in obs_nodes)
+    obstacles = tuple(_shape(o, "obstacle") for o in obs_nodes)
     w.done()
     world = World(room, obstacles, radius, tuple(o.path for o in obs_nodes))
 
@@ -95,6 +119,8 @@ def parse(data: Any, path: str = "<config>") -> Config:
     f = top.section("field")
     kappa = f.number("kappa", 2.0, ge=1)
     a = f.number("a", 0.5, gt=0, lt=1)
+    lam_setting = _lambda_setting(f)
+    rho0 = f.number("rho0", gt=0) if f.raw("rho0", "auto") != "auto" else None
     f.done()
 
     c = top.section("controller")
@@ -165,8 +191,9 @@ def parse(data: Any, path: str = "<config>") -> Config:
     probs = world.problems(points)
     if probs:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
-    return Config(path, data, robot_id, world, goal, start, kappa, a, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate)
+    lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
+    return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting)
 
 
 class MultiConfigError(ConfigError):
@@ -204,4 +231,4 @@ def with_goal(cfg: Config, goal: Pose, path: str = "--goal") -> Config:
     probs = [(path, m) for p, m in cfg.world.problems({"goal": goal}) if p == "goal" or "goal" in m]
     if probs:
         raise ConfigError(*probs[0])
-    return replace(cfg, goal=goal)
+    return replace(cfg, goal=goal, lam=resolve_lambda(cfg.world, goal, cfg.kappa, cfg.lam_setting, cfg.rho0))

@@ -18,23 +18,31 @@ from robotd.field import ReferenceField, on_grid  # noqa: E402
 from robotd.world import Pose, World  # noqa: E402
 
 
+def world_size(world: World) -> float:
+    x0, x1, y0, y1 = world.bbox()
+    return max(x1 - x0, y1 - y0) / 2
+
+
 def draw_world(ax, world: World, field: ReferenceField | None, goal: Pose, grid: int = 120) -> None:
-    room = world.room
-    pad = 0.05 * room.r
+    x0, x1, y0, y1 = world.bbox()
+    size = world_size(world)
+    pad = 0.05 * size
     if field is not None:
-        xs = np.linspace(room.x - room.r - pad, room.x + room.r + pad, grid)
-        ys = np.linspace(room.y - room.r - pad, room.y + room.r + pad, grid)
+        xs = np.linspace(x0 - pad, x1 + pad, grid)
+        ys = np.linspace(y0 - pad, y1 + pad, grid)
         phi = on_grid(field.potential.value, xs, ys)
         phi = np.where(np.isfinite(phi) & (phi <= 1.0), phi, np.nan)
         ax.contour(xs, ys, phi, levels=np.linspace(0.02, 0.98, 18), cmap="viridis", linewidths=0.6)
-    ax.add_patch(plt.Circle((room.x, room.y), room.r, fill=False, color="k", lw=1.5))
+    ax.add_patch(plt.Polygon(world.room.boundary(), closed=True, fill=False, color="k", lw=1.5))
     if world.robot_radius > 0:
-        ax.add_patch(plt.Circle((room.x, room.y), world.c_room.r, fill=False, color="k", lw=0.6, ls=":"))
+        ax.add_patch(plt.Polygon(world.c_room.boundary(), closed=True, fill=False, color="k", lw=0.6, ls=":"))
     for o, co in zip(world.obstacles, world.c_obstacles):
-        ax.add_patch(plt.Circle((o.x, o.y), o.r, color="0.6"))
+        ax.add_patch(plt.Polygon(o.boundary(), closed=True, color="0.6"))
         if world.robot_radius > 0:
-            ax.add_patch(plt.Circle((co.x, co.y), co.r, fill=False, color="0.3", lw=0.6, ls=":"))
-    draw_frame(ax, goal, 0.12 * room.r, label="goal")
+            ax.add_patch(plt.Polygon(co.boundary(), closed=True, fill=False, color="0.3", lw=0.6, ls=":"))
+    draw_frame(ax, goal, 0.12 * size, label="goal")
+    ax.set_xlim(x0 - pad, x1 + pad)
+    ax.set_ylim(y0 - pad, y1 + pad)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -67,7 +75,7 @@ def trajectory_figure(
     draw_world(ax, world, field, goal)
     ax.plot(x, y, "b-", lw=1.2, label="path")
     if len(x):
-        draw_frame(ax, Pose(x[0], y[0], theta[0]), 0.08 * world.room.r, label="start")
+        draw_frame(ax, Pose(x[0], y[0], theta[0]), 0.08 * world_size(world), label="start")
     ax.set_title(title or "path")
     ax.legend(loc="upper right", fontsize=8)
     goals = (goal.x, goal.y, goal.theta_deg)
@@ -92,3 +100,34 @@ def trajectory_figure(
 def save(fig: Figure, path: str) -> None:
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def field_samples(world: World, field: ReferenceField, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The reference field in world coordinates on an n×n grid (NaN outside free space)."""
+    x0, x1, y0, y1 = world.bbox()
+    xs, ys = np.linspace(x0, x1, n), np.linspace(y0, y1, n)
+    U = np.full((n, n), np.nan)
+    V = np.full((n, n), np.nan)
+    for j, y in enumerate(ys):
+        for i, x in enumerate(xs):
+            x, y = float(x), float(y)
+            if world.in_free_space(x, y):
+                try:
+                    F = field.sample(*field.to_goal(x, y)).F
+                except (ZeroDivisionError, ValueError):
+                    continue
+                nrm = math.hypot(*F)
+                if nrm > 0:
+                    U[j, i], V[j, i] = field.vec_to_world(F[0] / nrm, F[1] / nrm)
+    return xs, ys, U, V
+
+
+def field_figure(world: World, field: ReferenceField, goal: Pose, n: int = 100, title: str = "") -> Figure:
+    fig, ax = plt.subplots(figsize=(8, 7))
+    draw_world(ax, world, field, goal, grid=n)
+    xs, ys, U, V = field_samples(world, field, max(20, n // 2))
+    ax.streamplot(xs, ys, np.nan_to_num(U), np.nan_to_num(V), density=1.4, color="tab:blue", linewidth=0.6,
+                  arrowsize=0.8, broken_streamlines=True)
+    ax.set_title(f"{title}: φ contours and reference field F" if title else "φ contours and reference field F")
+    fig.tight_layout()
+    return fig

@@ -2,69 +2,43 @@
 by the Rimon–Koditschek translated scaling map h; φ̃ = φ ∘ h with exact derivatives
 (second-order jets, robotd/jet.py).
 
-Work in progress toward issue #3: the potential is complete and derivative-tested;
-config entries, `robotd check`, `robotd field` and the S3 config are not wired yet.
+λ (the σ_i switch) must suit the world's scale: β_i of a small, high-exponent
+obstacle spans many decades across the room, and too small a λ lets σ_i stay near 1
+far from obstacle i, folding h. :func:`choose_lambda` picks one that keeps h
+orientation-preserving and inside the model world on a grid of free points.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 from robotd.jet import Jet, compose
 from robotd.navigation import Derivs, Disk, SphereWorldPotential
-
-
-@dataclass(frozen=True, slots=True)
-class Superellipse:
-    """((x−x_c)/a)^{2n} + ((y−y_c)/b)^{2n} = 1; a circle is a = b = r, n = 1."""
-
-    x: float
-    y: float
-    a: float
-    b: float
-    n: int = 1
-
-    def level(self, X: Jet, Y: Jet) -> Jet:
-        """((x−x_c)/a)^{2n} + ((y−y_c)/b)^{2n}: 1 on the boundary, 0 at the centre."""
-        u = (X - self.x) * (1.0 / self.a)
-        w = (Y - self.y) * (1.0 / self.b)
-        return (u * u).ipow(self.n) + (w * w).ipow(self.n)
-
-    def circumradius(self) -> float:
-        """Largest distance from the centre to the boundary."""
-        best = 0.0
-        for k in range(721):
-            t = math.pi * k / 1440  # first quadrant suffices by symmetry
-            c, s = math.cos(t), math.sin(t)
-            # radius along direction t: r^{2n} ((c/a)^{2n} + (s/b)^{2n}) = 1
-            r = ((c / self.a) ** (2 * self.n) + (s / self.b) ** (2 * self.n)) ** (-1.0 / (2 * self.n))
-            best = max(best, r)
-        return best
+from robotd.shapes import Circle, Superellipse
 
 
 class StarWorldPotential:
     """φ̃(q) = φ(h(q)) for a superellipse room with superellipse (or circle) obstacles."""
 
-    def __init__(self, room: Superellipse, obstacles: list[Superellipse], goal: tuple[float, float], kappa: float,
-                 lam: float = 10.0, rho0: float | None = None, rhos: list[float] | None = None):
-        self.room = room
-        self.obstacles = list(obstacles)
+    def __init__(self, room: Superellipse | Circle, obstacles: list[Superellipse | Circle], goal: tuple[float, float],
+                 kappa: float, lam: float = 10.0, rho0: float | None = None, rhos: list[float] | None = None):
+        self.room = room.as_superellipse() if isinstance(room, Circle) else room
+        self.obstacles = [o.as_superellipse() if isinstance(o, Circle) else o for o in obstacles]
         self.goal = (float(goal[0]), float(goal[1]))
         self.lam = float(lam)
-        self.rho0 = rho0 if rho0 is not None else room.circumradius()
+        self.kappa = float(kappa)
+        self.rho0 = rho0 if rho0 is not None else self.room.circumradius()
         # a circle keeps its own disk; a superellipse obstacle gets its inscribed one
-        self.rhos = rhos if rhos is not None else [min(o.a, o.b) for o in obstacles]
+        self.rhos = rhos if rhos is not None else [min(o.a, o.b) for o in self.obstacles]
         self.model = SphereWorldPotential(
             Disk(room.x, room.y, self.rho0),
-            [Disk(o.x, o.y, r) for o, r in zip(self.obstacles, self.rhos)],
+            [Disk(o.x, o.y, r) for o, r in zip(self.obstacles, self.rhos)],  # noqa: B905
             self.goal,
             kappa,
         )
 
     def h(self, X: Jet, Y: Jet) -> tuple[Jet, Jet]:
         gx, gy = self.goal
-        betas = [1.0 - self.room.level(X, Y)] + [o.level(X, Y) - 1.0 for o in self.obstacles]
+        betas = [1.0 - self.room.level_jet(X, Y)] + [o.level_jet(X, Y) - 1.0 for o in self.obstacles]
         centres = [(self.room.x, self.room.y)] + [(o.x, o.y) for o in self.obstacles]
         rhos = [self.rho0] + self.rhos
         dxg, dyg = X - gx, Y - gy
@@ -109,3 +83,30 @@ class StarWorldPotential:
         X, Y = Jet.variables(x, y)
         hx, hy = self.h(X, Y)
         return hx.x * hy.y - hx.y * hy.x
+
+
+LAMBDA_CANDIDATES = tuple(10.0**k for k in range(1, 16))
+
+
+def map_is_good(P: StarWorldPotential, points: list[tuple[float, float]]) -> tuple[bool, float]:
+    """(h orientation-preserving and inside the model free space at every point, min det Dh)."""
+    worst = math.inf
+    for x, y in points:
+        try:
+            X, Y = Jet.variables(x, y)
+            hx, hy = P.h(X, Y)
+        except (ZeroDivisionError, ValueError):  # a shape's centre: h is not differentiable there
+            continue
+        det = hx.x * hy.y - hx.y * hy.x
+        worst = min(worst, det)
+        if not det > 0.0 or not P.model.beta(hx.v, hy.v) > 0.0:
+            return False, worst
+    return True, worst
+
+
+def choose_lambda(make, points: list[tuple[float, float]]) -> float | None:
+    """The smallest λ in 10, 100, …, 1e15 for which ``make(λ)`` maps ``points`` well."""
+    for lam in LAMBDA_CANDIDATES:
+        if map_is_good(make(lam), points)[0]:
+            return lam
+    return None

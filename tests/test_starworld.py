@@ -7,9 +7,9 @@ import random
 
 from robotd.controller import Controller, ControllerParams
 from robotd.field import ReferenceField
-from robotd.jet import Jet
+from robotd.shapes import Superellipse
 from robotd.sim import unicycle_step
-from robotd.starworld import StarWorldPotential, Superellipse
+from robotd.starworld import StarWorldPotential
 
 H = 1e-6
 
@@ -26,7 +26,7 @@ def test_s3_room_radius_and_orientation_preserving_map():
     room, table, P = s3_potential()
     assert math.isclose(P.rho0, 2.142, abs_tol=1e-3)  # the spec's checked figure
     dets = [P.det_dh(x, y) for x in (i / 20 - 1.95 for i in range(79)) for y in (j / 20 - 1.45 for j in range(59))
-            if room.level(Jet(x), Jet(y)).v < 0.999 and table.level(Jet(x), Jet(y)).v > 1.05]
+            if room.level(x, y) < 0.999 and table.level(x, y) > 1.05]
     assert min(dets) > 0
 
 
@@ -42,7 +42,7 @@ def test_s3_closed_loop_arrives_without_collision():
             break
         x, y, th = unicycle_step(x, y, th, cmd.v, cmd.omega, dt)
         t += dt
-        assert room.level(Jet(x), Jet(y)).v < 1 and table.level(Jet(x), Jet(y)).v > 1
+        assert room.level(x, y) < 1 and table.level(x, y) > 1
     assert cmd.arrived
     assert math.hypot(x - 0.5, y - 0.5) <= 0.02
     assert abs(math.degrees(math.remainder(th - goal[2], 2 * math.pi))) <= 5
@@ -55,7 +55,7 @@ def test_s3_potential_derivatives_match_finite_differences():
     checked = 0
     while checked < 40:
         x, y = rng.uniform(-1.9, 1.9), rng.uniform(-1.4, 1.4)
-        if room.level(Jet(x), Jet(y)).v > 0.9 or table.level(Jet(x), Jet(y)).v < 1.3 or math.hypot(x, y) < 0.05:
+        if room.level(x, y) > 0.9 or table.level(x, y) < 1.3 or math.hypot(x, y) < 0.05:
             continue
         d = P.derivs(x, y)
         g = ((P.value(x + h, y) - P.value(x - h, y)) / (2 * h), (P.value(x, y + h) - P.value(x, y - h)) / (2 * h))

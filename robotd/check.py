@@ -1,0 +1,177 @@
+"""`robotd check`: is this world safe to run? (spec §6, the parts not checked at load)
+
+- the room-to-disk map h is orientation-preserving on the free space (min det Dh > 0,
+  from a dense grid refined by local search);
+- the critical points of φ̃ (found by Newton's method from grid seeds, classified by
+  the Hessian): the goal must be the only minimum, every other one a saddle.
+
+When κ or λ is too small it says so and suggests a value that passes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+from robotd.config import Config
+from robotd.navigation import Potential
+from robotd.world import World
+
+KAPPA_MAX = 20.0
+
+
+@dataclass(frozen=True)
+class CriticalPoint:
+    x: float
+    y: float
+    kind: str  # minimum | saddle | maximum | degenerate
+    is_goal: bool = False
+
+
+def classify(hxx: float, hxy: float, hyy: float) -> str:
+    det, tr = hxx * hyy - hxy * hxy, hxx + hyy
+    scale = max(abs(hxx), abs(hyy), abs(hxy), 1e-300) ** 2
+    if abs(det) < 1e-12 * scale:
+        return "degenerate"
+    if det < 0:
+        return "saddle"
+    return "minimum" if tr > 0 else "maximum"
+
+
+def _newton(pot: Potential, world: World, x: float, y: float, step_max: float) -> tuple[float, float] | None:
+    for _ in range(60):
+        try:
+            _, gx, gy, hxx, hxy, hyy = pot.derivs(x, y)
+        except (ZeroDivisionError, ValueError):
+            return None
+        if not math.isfinite(gx + gy + hxx + hxy + hyy):
+            return None
+        det = hxx * hyy - hxy * hxy
+        if det == 0:
+            return None
+        dx = -(hyy * gx - hxy * gy) / det
+        dy = -(-hxy * gx + hxx * gy) / det
+        n = math.hypot(dx, dy)
+        if n > step_max:
+            dx, dy = dx * step_max / n, dy * step_max / n
+        x, y = x + dx, y + dy
+        if not world.in_free_space(x, y):
+            return None
+        if n < 1e-12:
+            return x, y
+    return (x, y) if n < 1e-9 else None
+
+
+def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: int = 60) -> list[CriticalPoint]:
+    """Critical points of φ in the free space: Newton from every grid cell whose |∇φ| is a
+    local minimum among its neighbours (plus the goal itself)."""
+    x0, x1, y0, y1 = world.bbox()
+    size = max(x1 - x0, y1 - y0)
+    cells: dict[tuple[int, int], float] = {}
+    coords: dict[tuple[int, int], tuple[float, float]] = {}
+    for i in range(n):
+        for j in range(n):
+            x, y = x0 + (x1 - x0) * (i + 0.5) / n, y0 + (y1 - y0) * (j + 0.5) / n
+            if not world.in_free_space(x, y):
+                continue
+            try:
+                d = pot.derivs(x, y)
+            except (ZeroDivisionError, ValueError):
+                continue
+            g = math.hypot(d[1], d[2])
+            if math.isfinite(g):
+                cells[(i, j)] = g
+                coords[(i, j)] = (x, y)
+    seeds = [coords[k] for k, g in cells.items()
+             if all(cells.get((k[0] + a, k[1] + b), math.inf) >= g for a in (-1, 0, 1) for b in (-1, 0, 1))]
+    found: list[tuple[float, float]] = [goal]
+    for sx, sy in seeds:
+        p = _newton(pot, world, sx, sy, 0.5 * size / n)
+        if p is not None and all(math.hypot(p[0] - q[0], p[1] - q[1]) > 1e-5 for q in found):
+            found.append(p)
+    out = []
+    for k, (x, y) in enumerate(found):
+        _, _, _, hxx, hxy, hyy = pot.derivs(x, y)
+        out.append(CriticalPoint(x, y, classify(hxx, hxy, hyy), is_goal=(k == 0)))
+    return out
+
+
+def min_det_dh(pot: Potential, world: World, n: int = 80) -> tuple[float, tuple[float, float] | None]:
+    """Smallest det Dh over the free space: grid, then a shrinking pattern search from the worst cells."""
+    det = getattr(pot, "det_dh", None)
+    if det is None:  # sphere world: h is the identity
+        return 1.0, None
+
+    def f(x: float, y: float) -> float:
+        if not world.in_free_space(x, y):
+            return math.inf
+        try:
+            return det(x, y)
+        except (ZeroDivisionError, ValueError):
+            return math.inf
+
+    x0, x1, y0, y1 = world.bbox()
+    pts = world.free_grid(n)
+    vals = sorted((f(x, y), x, y) for x, y in pts)
+    best = vals[0]
+    step0 = (x1 - x0) / n
+    for v, x, y in vals[:6]:
+        step = step0
+        while step > 1e-4 * step0:
+            moved = False
+            for dx, dy in ((step, 0), (-step, 0), (0, step), (0, -step)):
+                w = f(x + dx, y + dy)
+                if w < v:
+                    v, x, y, moved = w, x + dx, y + dy, True
+            if not moved:
+                step /= 2
+        best = min(best, (v, x, y))
+    return best[0], (best[1], best[2])
+
+
+def run_check(cfg: Config) -> dict:
+    t0 = time.perf_counter()
+    world, goal = cfg.world, cfg.goal
+    pot = world.potential(goal, cfg.kappa, cfg.lam, cfg.rho0)
+    problems: list[str] = []
+    suggestions: dict[str, float] = {}
+    mdet, where = min_det_dh(pot, world)
+    if not mdet > 0:
+        lam = world.choose_lambda(goal, cfg.kappa, cfg.rho0)
+        at = f" at ({where[0]:.3f}, {where[1]:.3f})" if where else ""
+        problems.append(f"field.lambda = {cfg.lam:g}: the room-to-disk map folds (det Dh = {mdet:.3g}{at})"
+                        + (f"; try field.lambda: {lam:g}" if lam else "; no λ up to 1e15 helps"))
+        if lam:
+            suggestions["field.lambda"] = lam
+    cps = critical_points(pot, world, (goal.x, goal.y))
+    extra_min = [c for c in cps if c.kind == "minimum" and not c.is_goal]
+    others = [c for c in cps if c.kind in ("maximum", "degenerate")]
+    if extra_min:
+        k = next((k for k in (cfg.kappa + d for d in range(1, int(KAPPA_MAX))) if not [
+            c for c in critical_points(world.potential(goal, k, cfg.lam, cfg.rho0), world, (goal.x, goal.y))
+            if c.kind == "minimum" and not c.is_goal]), None)
+        where = ", ".join(f"({c.x:.3f}, {c.y:.3f})" for c in extra_min)
+        problems.append(f"field.kappa = {cfg.kappa:g} is too small: φ has local minima besides the goal at {where}"
+                        + (f"; try field.kappa: {k:g}" if k else f"; none up to κ = {KAPPA_MAX:g} removes them"))
+        if k:
+            suggestions["field.kappa"] = k
+    for c in others:
+        problems.append(f"φ has a {c.kind} critical point at ({c.x:.3f}, {c.y:.3f})")
+    goal_cp = cps[0]
+    if goal_cp.kind != "minimum":
+        problems.append(f"the goal is a {goal_cp.kind} of φ, not its minimum")
+    return {
+        "valid": not problems,
+        "problems": problems,
+        "min_det_dh": mdet,
+        "critical_points": [{"x": c.x, "y": c.y, "kind": c.kind, "goal": c.is_goal} for c in cps],
+        "kappa": cfg.kappa,
+        "lambda": cfg.lam if not world.is_sphere_world else None,
+        "rho0": getattr(pot, "rho0", None),
+        "suggestions": suggestions,
+        "duration_s": time.perf_counter() - t0,
+    }
+
+
+
