@@ -13,7 +13,9 @@ import gc
 import random
 import statistics
 import time
+from pathlib import Path
 
+from robotd import config
 from robotd.controller import Controller, ControllerParams
 from robotd.field import ReferenceField
 from robotd.world import Circle, Pose, World
@@ -61,12 +63,17 @@ def main() -> None:
     s1 = World(Circle(0, 0, 1), (Circle(0.4, 0.4, 0.2),))
     w10 = random_sphere_world(rng, 10, r_range=(0.05, 0.12), gap=0.04)
     goal = Pose(0.0, 0.0, 0.0)
-    for name, world in (("S1 (1 obstacle)", s1), ("10 obstacles", w10)):
-        g = goal if world.in_free_space(0, 0) else random_free_pose(rng, world, 0.1)
+    s3 = config.load(Path(__file__).resolve().parent.parent / "configs" / "lab-s3.yaml")
+    cases = (("S1 (1 obstacle)", s1, goal, None), ("10 obstacles", w10, None, None),
+             ("S3 star world", s3.world, s3.goal, s3))
+    for name, world, g, cfg in cases:
+        g = g or random_free_pose(rng, world, 0.1)
         pts = [random_free_pose(rng, world, 0.03) for _ in range(500)]
         row = []
         for cls in (ReferenceField, NaiveJacobianField):
-            field = cls(world.potential(g, 2.0 + 0.5 * len(world.obstacles)), (g.x, g.y, g.theta), 0.5)
+            pot = (world.potential(g, cfg.kappa, cfg.lam, cfg.rho0) if cfg
+                   else world.potential(g, 2.0 + 0.5 * len(world.obstacles)))
+            field = cls(pot, (g.x, g.y, g.theta), 0.5)
             ctl = Controller(field, ControllerParams(arrive_position_m=1e-9))
             time_controller(ctl, pts, 2000)  # warm-up
             row.append(stats(time_controller(ctl, pts, args.n)))

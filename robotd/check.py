@@ -144,6 +144,13 @@ def run_check(cfg: Config) -> dict:
                         + (f"; try field.lambda: {lam:g}" if lam else "; no λ up to 1e15 helps"))
         if lam:
             suggestions["field.lambda"] = lam
+    from robotd.starworld import rises_to_boundaries
+
+    rises, where_falls = rises_to_boundaries(pot, world.near_boundary(), world.in_free_space)
+    if not rises:
+        x, y = where_falls
+        problems.append(f"φ falls towards the boundary near ({x:.3f}, {y:.3f}): the robot would be drawn into it "
+                        "(h is stretched too thin there: try another field.lambda or field.rho0)")
     cps = critical_points(pot, world, (goal.x, goal.y))
     extra_min = [c for c in cps if c.kind == "minimum" and not c.is_goal]
     others = [c for c in cps if c.kind in ("maximum", "degenerate")]

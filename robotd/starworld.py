@@ -11,6 +11,7 @@ orientation-preserving and inside the model world on a grid of free points.
 from __future__ import annotations
 
 import math
+
 from robotd.jet import Jet, compose
 from robotd.navigation import Derivs, Disk, SphereWorldPotential
 from robotd.shapes import Circle, Superellipse
@@ -85,7 +86,7 @@ class StarWorldPotential:
         return hx.x * hy.y - hx.y * hy.x
 
 
-LAMBDA_CANDIDATES = tuple(10.0**k for k in range(1, 16))
+LAMBDA_CANDIDATES = tuple(10.0 ** (k / 2) for k in range(2, 31))  # 10, 31.6, 100, …, 1e15
 
 
 def map_is_good(P: StarWorldPotential, points: list[tuple[float, float]]) -> tuple[bool, float]:
@@ -104,9 +105,44 @@ def map_is_good(P: StarWorldPotential, points: list[tuple[float, float]]) -> tup
     return True, worst
 
 
-def choose_lambda(make, points: list[tuple[float, float]]) -> float | None:
-    """The smallest λ in 10, 100, …, 1e15 for which ``make(λ)`` maps ``points`` well."""
+def near_boundary_points(room, obstacles, delta: float, k: int = 64) -> list[tuple[float, float, float, float]]:
+    """Points ``delta`` inside the free space from each boundary, with the unit direction
+    towards that boundary: (x, y, ux, uy)."""
+    out = []
+    for shape, sign in [(room, 1.0)] + [(o, -1.0) for o in obstacles]:
+        for bx, by in shape.boundary(k):
+            bx, by = float(bx), float(by)
+            e = 1e-6
+            gx = (shape.level(bx + e, by) - shape.level(bx - e, by)) / (2 * e)
+            gy = (shape.level(bx, by + e) - shape.level(bx, by - e)) / (2 * e)
+            n = math.hypot(gx, gy)
+            if n == 0:
+                continue
+            ux, uy = sign * gx / n, sign * gy / n  # towards the boundary from the free side
+            out.append((bx - delta * ux, by - delta * uy, ux, uy))
+    return out
+
+
+def rises_to_boundaries(P, points: list[tuple[float, float, float, float]], in_free) -> tuple[bool, tuple | None]:
+    """φ must increase towards every boundary near it; where it falls, the robot is drawn into
+    the wall until the last millimetres (h stretched too thin there)."""
+    for x, y, ux, uy in points:
+        if not in_free(x, y):
+            continue
+        try:
+            _, gx, gy, *_ = P.derivs(x, y)
+        except (ZeroDivisionError, ValueError):
+            continue
+        if not gx * ux + gy * uy > 0.0:
+            return False, (x, y)
+    return True, None
+
+
+def choose_lambda(make, points: list[tuple[float, float]], near=None, in_free=None) -> float | None:
+    """The smallest λ in 10, 100, …, 1e15 for which ``make(λ)`` maps ``points`` well (and, given
+    ``near`` boundary samples, φ rises towards every boundary)."""
     for lam in LAMBDA_CANDIDATES:
-        if map_is_good(make(lam), points)[0]:
+        P = make(lam)
+        if map_is_good(P, points)[0] and (near is None or rises_to_boundaries(P, near, in_free)[0]):
             return lam
     return None

@@ -98,7 +98,15 @@ class World:
             return 10.0
         from robotd.starworld import choose_lambda
 
-        return choose_lambda(lambda lam: self.potential(goal, kappa, lam, rho0), self.free_grid(30))
+        return choose_lambda(lambda lam: self.potential(goal, kappa, lam, rho0), self.free_grid(30),
+                             self.near_boundary(), self.in_free_space)
+
+    def near_boundary(self) -> list[tuple[float, float, float, float]]:
+        """C-space boundary samples 2 % of the room's size inside the free space (see starworld)."""
+        from robotd.starworld import near_boundary_points
+
+        x0, x1, y0, y1 = self.bbox()
+        return near_boundary_points(self.c_room, self.c_obstacles, 0.02 * max(x1 - x0, y1 - y0) / 2)
 
     # --- spec §6 ----------------------------------------------------------------
     def problems(self, points: dict[str, Pose]) -> list[tuple[str, str]]:

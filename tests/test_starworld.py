@@ -1,68 +1,203 @@
-"""Star worlds (issue #3, in progress): the S3 world — map orientation and closed loop.
+"""Star worlds: φ̃ = φ∘h derivatives on random star worlds, `robotd check`, `robotd field`, S3."""
 
-Derivatives of φ̃ on random star worlds are the next step (see the session note)."""
-
+import json
 import math
 import random
+import subprocess
+import sys
+from pathlib import Path
 
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robotd import config
+from robotd.check import run_check
 from robotd.controller import Controller, ControllerParams
 from robotd.field import ReferenceField
-from robotd.shapes import Superellipse
-from robotd.sim import unicycle_step
-from robotd.starworld import StarWorldPotential
+from robotd.sim import simulate
+from robotd.worldgen import random_free_pose, random_star_world
 
-H = 1e-6
-
-
-def s3_potential(lam=10.0):
-    # S3 as planned for configs/lab-s3.yaml: a 4 m × 3 m lab (superellipse n = 2), a round table
-    # of radius 0.35 m containing the world origin. The paper gives neither size.
-    room = Superellipse(0.0, 0.0, 2.0, 1.5, 2)
-    table = Superellipse(0.1, -0.1, 0.35, 0.35, 1)
-    return room, table, StarWorldPotential(room, [table], (0.5, 0.5), 2.0, lam=lam)
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+VALID_CONFIGS = [p for p in CONFIGS if "as-printed" not in p.name]
 
 
-def test_s3_room_radius_and_orientation_preserving_map():
-    room, table, P = s3_potential()
-    assert math.isclose(P.rho0, 2.142, abs_tol=1e-3)  # the spec's checked figure
-    dets = [P.det_dh(x, y) for x in (i / 20 - 1.95 for i in range(79)) for y in (j / 20 - 1.45 for j in range(59))
-            if room.level(x, y) < 0.999 and table.level(x, y) > 1.05]
-    assert min(dets) > 0
+def rel(a, b):
+    n = math.sqrt(sum(v * v for v in a))
+    return math.sqrt(sum((u - v) ** 2 for u, v in zip(a, b))) / max(n, 1e-3)
 
 
-def test_s3_closed_loop_arrives_without_collision():
-    room, table, P = s3_potential()
-    goal = (0.5, 0.5, math.radians(-134.5))
-    c = Controller(ReferenceField(P, goal, 0.5), ControllerParams(arrive_heading_rad=math.radians(5)))
-    x, y, th = -1.0018, -1.0158, math.radians(11)
-    t, dt = 0.0, 0.01
-    while t < 60:
-        cmd = c.compute(x, y, th, t)
-        if cmd.arrived:
-            break
-        x, y, th = unicycle_step(x, y, th, cmd.v, cmd.omega, dt)
-        t += dt
-        assert room.level(x, y) < 1 and table.level(x, y) > 1
-    assert cmd.arrived
-    assert math.hypot(x - 0.5, y - 0.5) <= 0.02
-    assert abs(math.degrees(math.remainder(th - goal[2], 2 * math.pi))) <= 5
+def fd_best(exact, fd_at):
+    """Smallest relative FD error over steps 1e-4…1e-6: the best step depends on the function's scale
+    (roundoff grows as the step shrinks, truncation as it grows), not on the derivative under test."""
+    return min(rel(exact, fd_at(h)) for h in (1e-4, 1e-5, 1e-6))
 
 
-def test_s3_potential_derivatives_match_finite_differences():
-    room, table, P = s3_potential()
-    rng = random.Random(5)
-    h = 1e-6
+@settings(max_examples=60)
+@given(st.integers(0, 2**32 - 1))
+def test_star_world_derivatives_match_finite_differences(seed):
+    rng = random.Random(seed)
+    w = random_star_world(rng, rng.randint(1, 3), max_exponent=3)
+    goal = random_free_pose(rng, w, 0.15)
+    P = w.potential(goal, rng.choice([2.0, 3.0]), 10.0 ** rng.randint(1, 9))
+    F = ReferenceField(P, (goal.x, goal.y, rng.uniform(-math.pi, math.pi)), rng.uniform(0.2, 0.8))
     checked = 0
-    while checked < 40:
-        x, y = rng.uniform(-1.9, 1.9), rng.uniform(-1.4, 1.4)
-        if room.level(x, y) > 0.9 or table.level(x, y) < 1.3 or math.hypot(x, y) < 0.05:
-            continue
+    for _ in range(30):
+        p = random_free_pose(rng, w, 0.05)
+        x, y = p.x, p.y
+        if math.hypot(x - goal.x, y - goal.y) < 0.05 or math.hypot(x - w.room.x, y - w.room.y) < 0.1:
+            continue  # the goal (0/0 in the dipole) and the room centre (h not smooth there)
         d = P.derivs(x, y)
-        g = ((P.value(x + h, y) - P.value(x - h, y)) / (2 * h), (P.value(x, y + h) - P.value(x, y - h)) / (2 * h))
-        a, b, c, e = P.derivs(x + h, y), P.derivs(x - h, y), P.derivs(x, y + h), P.derivs(x, y - h)
-        hess = ((a[1] - b[1]) / (2 * h), (c[1] - e[1]) / (2 * h), (c[2] - e[2]) / (2 * h))
-        gn = max(math.hypot(d[1], d[2]), 1e-3)
-        hn = max(math.sqrt(d[3] ** 2 + 2 * d[4] ** 2 + d[5] ** 2), 1e-3)
-        assert math.hypot(g[0] - d[1], g[1] - d[2]) / gn < 1e-6
-        assert math.sqrt(sum((u - v) ** 2 for u, v in zip(hess, (d[3], d[4], d[5])))) / hn < 1e-6
+        if not (math.isfinite(d[0]) and d[0] < 1.0):
+            continue  # this λ sends the point outside the model world: no φ to differentiate
+        assert math.isclose(d[0], P.value(x, y), rel_tol=1e-12)
+        assert fd_best(d[1:3], lambda h: ((P.value(x + h, y) - P.value(x - h, y)) / (2 * h),
+                                          (P.value(x, y + h) - P.value(x, y - h)) / (2 * h))) < 1e-6
+
+        def hess(h):
+            a, b, c, e = P.derivs(x + h, y), P.derivs(x - h, y), P.derivs(x, y + h), P.derivs(x, y - h)
+            return ((a[1] - b[1]) / (2 * h), (c[1] - e[1]) / (2 * h), (c[2] - e[2]) / (2 * h))
+
+        assert fd_best(d[3:6], hess) < 1e-6
+        qx, qy = F.to_goal(x, y)
+        if abs(qy) > 0.01:  # F jumps across the goal's positive x-axis by design
+            s = F.sample(qx, qy)
+
+            def jac(h):
+                fa, fb = F.sample(qx + h, qy).F, F.sample(qx - h, qy).F
+                fc, fe = F.sample(qx, qy + h).F, F.sample(qx, qy - h).F
+                return ((fa[0] - fb[0]) / (2 * h), (fc[0] - fe[0]) / (2 * h),
+                        (fa[1] - fb[1]) / (2 * h), (fc[1] - fe[1]) / (2 * h))
+
+            assert fd_best(s.DF, jac) < 1e-6
         checked += 1
+        if checked == 4:
+            break
+
+
+def robotd(*args):
+    return subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_check_passes_every_shipped_config():
+    for p in VALID_CONFIGS:
+        r = run_check(config.load(p))
+        assert r["valid"], (p.name, r["problems"])
+        assert r["min_det_dh"] > 0
+        mins = [c for c in r["critical_points"] if c["kind"] == "minimum"]
+        assert len(mins) == 1 and mins[0]["goal"], p.name
+        assert all(c["kind"] == "saddle" for c in r["critical_points"] if not c["goal"])
+
+
+def test_check_cli_json_on_s3():
+    r = robotd("check", str(ROOT / "configs" / "lab-s3.yaml"), "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout)
+    assert out["valid"] and out["problems"] == [] and out["min_det_dh"] > 0
+    assert {"x", "y", "kind"} <= set(out["critical_points"][0])
+    assert math.isclose(out["rho0"], config.load(ROOT / "configs" / "lab-s3.yaml").world.c_room.circumradius())
+
+
+def write(tmp_path, data):
+    p = tmp_path / "w.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_check_finds_a_folding_lambda(tmp_path):
+    data = yaml.safe_load((ROOT / "configs" / "lab-s3.yaml").read_text())
+    data["field"]["lambda"] = 1.0  # the spec's checked fact: λ = 1 folds near the obstacle
+    r = robotd("check", str(write(tmp_path, data)), "--json")
+    assert r.returncode == 1
+    out = json.loads(r.stdout)
+    assert not out["valid"] and out["min_det_dh"] < 0
+    assert any("folds" in p for p in out["problems"])
+    assert out["suggestions"]["field.lambda"] >= 10
+
+
+def test_check_finds_a_kappa_too_small_and_suggests_one(tmp_path):
+    r = robotd("check", str(ROOT / "tests" / "data" / "cluttered-kappa2.yaml"), "--json")
+    assert r.returncode == 1
+    out = json.loads(r.stdout)
+    assert any("field.kappa = 2 is too small" in p for p in out["problems"])
+    k = out["suggestions"]["field.kappa"]
+    data = yaml.safe_load((ROOT / "tests" / "data" / "cluttered-kappa2.yaml").read_text())
+    data["field"]["kappa"] = k
+    fixed = robotd("check", str(write(tmp_path, data)), "--json")
+    assert fixed.returncode == 0, fixed.stdout
+
+
+def test_check_human_output_and_bad_config(tmp_path):
+    r = robotd("check", str(ROOT / "configs" / "paper-s1.yaml"))
+    assert r.returncode == 0 and "valid" in r.stdout and "saddle" in r.stdout
+    r = robotd("check", str(ROOT / "configs" / "paper-s1-as-printed.yaml"))
+    assert r.returncode == 2 and "contains the start pose" in r.stderr
+
+
+def test_superellipse_config_errors(tmp_path):
+    data = yaml.safe_load((ROOT / "configs" / "lab-s3.yaml").read_text())
+    data["world"]["room"]["n"] = 0
+    r = robotd("check", str(write(tmp_path, data)))
+    assert r.returncode == 2 and "world.room.n: expected an integer ≥ 1, got 0" in r.stderr
+    data["world"]["room"]["n"] = 2
+    data["world"]["obstacles"].append({"type": "superellipse", "center": [1.9, 0.0], "a": 0.3, "b": 0.2})
+    r = robotd("check", str(write(tmp_path, data)))
+    assert r.returncode == 2 and "world.obstacles[1]: is not strictly inside the room" in r.stderr
+
+
+def test_field_figure_is_written(tmp_path):
+    out = tmp_path / "f.png"
+    r = robotd("field", str(ROOT / "configs" / "lab-s3.yaml"), "--out", str(out), "--grid", "40")
+    assert r.returncode == 0, r.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_field_figure_contents():
+    import matplotlib.collections as mc
+
+    from robotd import plotting
+
+    cfg = config.load(ROOT / "configs" / "lab-s3.yaml")
+    fig = plotting.field_figure(cfg.world, cfg.reference_field(), cfg.goal, 30)
+    ax = fig.axes[0]
+    assert any(isinstance(c, mc.LineCollection) for c in ax.collections)  # streamlines
+    assert len(ax.patches) >= 2  # room and table outlines at least
+    assert "reference field" in ax.get_title()
+
+
+def test_s3_sim_arrives_accurately(tmp_path):
+    r = robotd("sim", str(ROOT / "configs" / "lab-s3.yaml"), "--json", "--no-plot", "--out-dir", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["arrived"] and out["position_error_m"] <= 0.02 and out["heading_error_deg"] <= 5.0
+    assert out["min_clearance_m"] > 0
+
+
+def test_random_star_worlds_never_collide():
+    rng = random.Random(20261213)
+    outcomes: dict[str, int] = {}
+    refused = 0
+    min_clear = math.inf
+    runs = 60
+    for _ in range(runs):
+        n = rng.randint(1, 3)
+        w = random_star_world(rng, n)
+        goal = random_free_pose(rng, w, 0.15)
+        start = random_free_pose(rng, w, 0.1)
+        kappa = 2.0 + 0.5 * n
+        lam = w.choose_lambda(goal, kappa)
+        if lam is None:  # `lambda: auto` refuses such a world at load, and `check` says why
+            refused += 1
+            continue
+        f = ReferenceField(w.potential(goal, kappa, lam), (goal.x, goal.y, goal.theta), 0.5)
+        res = simulate(w, goal, start, Controller(f, ControllerParams()), 0.01, 40.0)
+        outcomes[res.reason] = outcomes.get(res.reason, 0) + 1
+        min_clear = min(min_clear, res.min_clearance_m)
+    ran = runs - refused
+    rate = outcomes.get("arrived", 0) / ran
+    print(f"\nrandom star worlds: {runs} generated, {refused} refused (no λ maps them well), {ran} run: "
+          f"arrival rate {rate:.1%}, outcomes {outcomes}, min clearance {min_clear:.3f} m")
+    assert outcomes.get("fault", 0) == 0 and min_clear > 0
+    assert rate >= 0.95
+    assert refused <= runs // 3
