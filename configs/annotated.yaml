@@ -8,14 +8,18 @@ robot:
                       # space) for the field, the validity checks and the clearance
 
 world:                # required
-  room:               # required: the disk the robot must stay inside
-    type: disk        # disk (only kind so far)
-    center: [0.0, 0.0]
-    radius: 1.0       # > 0
+  room:               # required: the area the robot must stay inside
+    type: disk        # disk {center, radius}, or superellipse {center, a, b, n}:
+    center: [0.0, 0.0]  #   ((x−xc)/a)^(2n) + ((y−yc)/b)^(2n) ≤ 1; n = 1 ellipse, n = 2 a
+    radius: 1.0       #   rounded rectangle (a lab), larger n sharper corners (n ≤ 10)
   obstacles:          # list, may be empty; pairwise disjoint and strictly inside the room
-    - type: circle
+    - type: circle    # circle {center, radius} or superellipse {center, a, b, n} (a table)
       center: [0.4, 0.4]
       radius: 0.2
+  # Any superellipse makes this a star world: the room and obstacles are mapped onto a
+  # disk world (Rimon–Koditschek translated scaling map); see field.lambda and field.rho0.
+  # With a robot radius, superellipse semi-axes grow/shrink by it (an approximation of the
+  # true offset; clearance is always measured on the real shapes).
 
 goal:                 # required: the pose to reach, in the world frame
   x: 0.0
@@ -32,6 +36,12 @@ field:
                       # local minima in cluttered rooms; very large flattens φ so
                       # obstacles are felt only very close to their surface
   a: 0.5              # 0 < a < 1; dipole switch s_d = exp(a − a/(1−φ)²)
+  lambda: auto        # star worlds only: λ of the map's switches. auto = the smallest of
+                      # 10, 31.6, 100, … 1e15 with which the map is orientation-preserving and
+                      # φ rises towards every wall; a world with none is refused at load.
+                      # `robotd check` verifies a given value and suggests one
+  rho0: auto          # star worlds only: model disk radius; auto = the room's circumscribed
+                      # radius (smaller folds the map near the walls)
 
 controller:
   k1: 1.0             # > 0; v = σ k1 tanh(‖q‖)
