@@ -12,9 +12,8 @@ import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from robotd_adapters.vicon_udp import ViconObject, build_datagram
-
 from robotd.clock import Clock
+from robotd_adapters.vicon_udp import ViconObject, build_datagram
 
 
 @dataclass

@@ -12,9 +12,8 @@ import socket
 import statistics
 import time
 
-from robotd_adapters.vicon_udp import MocapTransform, ViconObject, ViconUdpSource, build_datagram, parse_datagram
-
 from robotd.clock import ScaledClock
+from robotd_adapters.vicon_udp import MocapTransform, ViconObject, ViconUdpSource, build_datagram, parse_datagram
 
 
 async def latency(seconds: float, rate: float) -> list[float]:

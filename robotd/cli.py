@@ -248,11 +248,10 @@ def vicon_emit(
     import asyncio
     import math
 
-    from robotd_adapters.vicon_emit import Faults, ViconEmitter
-    from robotd_adapters.vicon_udp import parse_hostport
-
     from robotd.clock import ScaledClock
     from robotd.schema import ConfigError
+    from robotd_adapters.vicon_emit import Faults, ViconEmitter
+    from robotd_adapters.vicon_udp import parse_hostport
 
     try:
         host, port = parse_hostport(to, "--to")
@@ -275,6 +274,80 @@ def vicon_emit(
     finally:
         em.close()
     typer.echo(f"sent {em.sent} datagrams, {len(em.spiked)} spiked frames", err=True)
+
+
+@app.command()
+def demo(
+    config: Annotated[Path, typer.Argument(help="Scenario (world, goal, start, gains).")] = Path("configs/sim.yaml"),
+    baud: Annotated[int, typer.Option(help="Baud rate of the mock serial line.")] = 19200,
+    out_dir: Annotated[Path, typer.Option(help="Where the log goes.")] = Path("logs"),
+    as_json: JsonOpt = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+) -> None:
+    """Hardware-in-the-loop demo, in real time: mock CoroWare firmware on a pseudo-terminal and a
+    Vicon-style emitter on loopback, both driven by one simulated robot, and the daemon with the
+    real vicon_udp source and coroware_serial sink. Exit codes as `robotd run`."""
+    import asyncio
+
+    from robotd_adapters.demo import run_demo, write_log
+
+    cfg = load_config(config)
+    if cfg.start is None:
+        raise fail(f"{config}: start: missing (the simulated robot needs a start pose)")
+    if baud < 300:
+        raise fail(f"--baud: expected at least 300, got {baud}")
+    progress = ProgressLine(not quiet)
+    try:
+        loop, fw, sig = asyncio.run(run_demo(cfg, baud, on_progress=progress))
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    summary = loop.summary()
+    summary["log"] = str(write_log(out_dir, cfg.robot_id, summary, fw))
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        d = summary["drive"] if "drive" in summary else {}
+        typer.echo(f"{summary['reason']}{' — ' + summary['detail'] if 'detail' in summary else ''} after "
+                   f"{summary['duration_s']:.2f} s; errors {summary['position_error_m'] * 100:.2f} cm, "
+                   f"{summary['heading_error_deg']:.2f}°; {len(fw.received)} serial commands at {baud} baud; "
+                   f"wheels {'stopped' if summary['stopped'] else 'NOT CONFIRMED STOPPED'}\n"
+                   f"  log: {summary['log']}{'  ' + str(d) if d else ''}")
+    code = sig if sig is not None else (0 if summary["arrived"] else 1)
+    raise typer.Exit(code)
+
+
+@app.command("mock-firmware")
+def mock_firmware(
+    baud: Annotated[int, typer.Option(help="Baud rate whose timing the replies follow.")] = 19200,
+) -> None:
+    """Serve the mock Serializer/Element firmware on a pseudo-terminal and print its path.
+
+    Point a coroware_serial drive (drive.port) at that path. Ctrl-C to stop; every command
+    received is printed.
+    """
+    import asyncio
+
+    from robotd_adapters.coroware import Kinematics
+    from robotd_adapters.coroware_mock import MockFirmware
+
+    async def serve() -> None:
+        fw = MockFirmware(None, Kinematics(), baud)
+        await fw.start()
+        typer.echo(fw.path)
+        seen = 0
+        try:
+            while True:
+                await asyncio.sleep(0.2)  # polling the record for display only
+                for _, c in fw.received[seen:]:
+                    typer.echo(f"  ← {c}", err=True)
+                seen = len(fw.received)
+        finally:
+            fw.close()
+
+    try:
+        asyncio.run(serve())
+    except KeyboardInterrupt:
+        pass
 
 
 def main() -> None:

@@ -212,7 +212,11 @@ class ControlLoop:
                 st.compute.append(time.perf_counter() - c0)
                 st.ticks += 1
                 if cmd is None:
-                    await self._stop_wheels()
+                    try:
+                        await self._stop_wheels()
+                    except Exception as e:  # noqa: BLE001 — reported; the final stop below tries again
+                        self.mission.finish(State.FAULTED, "fault", f"drive: stop failed: {type(e).__name__}: {e}")
+                        break
                 else:
                     self.stopped = False  # before the await: a failed send may still have reached the wheels
                     try:
@@ -238,6 +242,9 @@ class ControlLoop:
                 # so this sends one exactly when the wheels may still be moving
                 await self._stop_wheels()
                 self.stop_confirmed_at_end = True
+            except Exception as e:  # noqa: BLE001 — nothing more we can do than say so loudly
+                self._event(clock.now(), f"FINAL STOP NOT CONFIRMED: {type(e).__name__}: {e}")
+                self.mission.finish(State.FAULTED, "fault", f"drive: stop not confirmed: {e}")
             finally:
                 await self.source.close()
                 await self.sink.close()
@@ -276,6 +283,9 @@ class ControlLoop:
         if callable(diag):
             pose["source"] = diag()
         out["pose"] = pose
+        ddiag = getattr(self.sink, "diagnostics", None)
+        if callable(ddiag):
+            out["drive"] = ddiag()
         if self.events:
             out["events"] = [f"t={t:.3f}s {e}" for t, e in self.events]
         out["stopped"] = self.stop_confirmed_at_end

@@ -17,9 +17,13 @@ from robotd.schema import ConfigError
 SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
-def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], None] | None = None) -> ControlLoop:
-    clock = ScaledClock(speed)
-    ctx = AdapterContext(clock=clock, start=cfg.start, seed=cfg.sim.seed, loop_rate_hz=cfg.loop.rate_hz)
+def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], None] | None = None,
+          clock: ScaledClock | None = None, shared: dict | None = None) -> ControlLoop:
+    """The loop with its adapters. ``shared`` pre-seeds what adapters share (the demo puts the
+    simulated robot behind the mock firmware there, so the sim source sees the same robot)."""
+    clock = clock or ScaledClock(speed)
+    ctx = AdapterContext(clock=clock, start=cfg.start, seed=cfg.sim.seed, loop_rate_hz=cfg.loop.rate_hz,
+                         shared=shared if shared is not None else {})
     source = adapters.create(adapters.POSE_SOURCES, cfg.adapter_node("pose_source"), ctx)
     sink = adapters.create(adapters.DRIVE_SINKS, cfg.adapter_node("drive"), ctx)
     if speed != 1.0 and not (source.simulated and sink.simulated):

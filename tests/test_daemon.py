@@ -211,7 +211,8 @@ def test_run_real_time_and_accelerated_arrive_on_the_same_path(tmp_path):
 
 
 @pytest.mark.parametrize("top, expect", [
-    ({"drive": {"type": "warp_drive"}}, "drive.type: unknown drive sink 'warp_drive'; installed: mock"),
+    ({"drive": {"type": "warp_drive"}},
+     "drive.type: unknown drive sink 'warp_drive'; installed: coroware_serial, mock"),
     ({"pose_source": {"type": "sim", "rate_hz": "fast"}}, "pose_source.rate_hz: expected a finite number, got 'fast'"),
     ({"pose_source": {"type": "sim", "ratehz": 100}}, "pose_source.ratehz: unknown field"),
     ({"loop": {"rate_hz": "100"}}, "loop.rate_hz: expected a finite number, got '100'"),

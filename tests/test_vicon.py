@@ -11,6 +11,12 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from robotd import config, runtime
+from robotd.adapters import PoseSample
+from robotd.clock import ScaledClock
+from robotd.outliers import GateParams, OutlierGate
+from robotd.sim import simulate
 from robotd_adapters.vicon_emit import Faults, ViconEmitter
 from robotd_adapters.vicon_udp import (
     MocapTransform,
@@ -21,12 +27,6 @@ from robotd_adapters.vicon_udp import (
     parse_datagram,
     yaw_xyz,
 )
-
-from robotd import config, runtime
-from robotd.adapters import PoseSample
-from robotd.clock import ScaledClock
-from robotd.outliers import GateParams, OutlierGate
-from robotd.sim import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,0 +1,69 @@
+"""The hardware-in-the-loop demo: one simulated robot behind both the mock CoroWare
+firmware (on a pseudo-terminal) and a Vicon-style emitter (on loopback UDP); the
+daemon runs with the real ``vicon_udp`` source and the real ``coroware_serial`` sink."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+from robotd import runtime
+from robotd.clock import ScaledClock
+from robotd.config import Config
+from robotd.loop import ControlLoop, Progress
+from robotd_adapters.coroware_mock import MockFirmware
+from robotd_adapters.sim import SimRobot
+from robotd_adapters.vicon_emit import Faults, ViconEmitter
+
+
+async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
+                   on_progress: Callable[[Progress], None] | None = None,
+                   on_ready: Callable[[MockFirmware, ControlLoop], None] | None = None,
+                   ) -> tuple[ControlLoop, MockFirmware, int | None]:
+    clock = ScaledClock()
+    assert cfg.start is not None
+    robot = SimRobot(clock, cfg.start.x, cfg.start.y, cfg.start.theta)
+    drive = {k: v for k, v in cfg.drive.items() if k != "type"} if cfg.drive.get("type") == "coroware_serial" else {}
+    cfg = replace(cfg, drive={**drive, "type": "coroware_serial", "port": "(mock)", "baud": baud},
+                  pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": cfg.robot_id})
+    from robotd.schema import Node
+    from robotd_adapters.coroware import kinematics
+
+    kin = kinematics(Node({k: v for k, v in cfg.drive.items() if k not in ("type", "port", "baud")}, "drive"))
+    fw = MockFirmware(robot, kin, baud)
+    await fw.start()
+    cfg = replace(cfg, drive={**cfg.drive, "port": fw.path})
+    loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
+    src = loop.source
+
+    async def emit() -> None:
+        await src.opened.wait()
+        em = ViconEmitter(robot.pose, cfg.robot_id, ("127.0.0.1", src.bound[1]), faults)
+        try:
+            await em.run(clock, 100.0)
+        finally:
+            em.close()
+
+    task = asyncio.ensure_future(emit())
+    if on_ready is not None:
+        on_ready(fw, loop)
+    try:
+        code = await runtime.run_loop(loop)
+    finally:
+        task.cancel()
+        fw.close()
+    return loop, fw, code
+
+
+def write_log(out_dir: Path, robot_id: str, summary: dict, fw: MockFirmware) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"demo-{robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.jsonl"
+    with path.open("w", encoding="utf-8") as fh:
+        fh.write(json.dumps({"summary": summary}) + "\n")
+        for t, cmd in fw.received:
+            fh.write(json.dumps({"t": t, "serial": cmd}) + "\n")
+    return path

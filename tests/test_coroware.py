@@ -1,0 +1,169 @@
+"""coroware_serial sink against the mock firmware on a real pseudo-terminal (HIL)."""
+
+import asyncio
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tty
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from robotd import config
+from robotd.mission import State
+from robotd_adapters.coroware import CorowareSerialSink, Kinematics
+from robotd_adapters.demo import run_demo
+
+ROOT = Path(__file__).resolve().parent.parent
+KIN = Kinematics()
+COMMAND = re.compile(r"^(fw|stop|mogo 1:-?\d+ 2:-?\d+)$")
+
+
+def demo(fault=None, at=1.0, resume=False, baud=19200, cfg=None):
+    cfg = cfg or config.load(ROOT / "configs" / "sim.yaml")
+    if resume:
+        cfg = replace(cfg, drive={"type": "coroware_serial", "resume_after_fault": True})
+
+    async def main():
+        box = {}
+
+        def ready(fw, loop):
+            async def arm():
+                await loop.clock.sleep_until(at)
+                fw.inject(fault)
+            if fault:
+                box["task"] = asyncio.ensure_future(arm())
+
+        loop, fw, _ = await run_demo(cfg, baud, on_ready=ready)
+        return loop, fw
+
+    return asyncio.run(main())
+
+
+def test_hil_mission_arrives_and_the_last_command_is_stop():
+    loop, fw = demo()
+    s = loop.summary()
+    assert s["arrived"] and s["stopped"] and s["min_clearance_m"] > 0
+    cmds = fw.commands
+    assert cmds[0] == "fw" and cmds[-1] == "stop"
+    assert all(COMMAND.match(c) for c in cmds), [c for c in cmds if not COMMAND.match(c)][:3]
+    assert sum(c.startswith("mogo") for c in cmds) > 100
+    assert all(max(abs(int(v)) for v in re.findall(r":(-?\d+)", c)) <= KIN.max_ticks for c in cmds if "mogo" in c)
+
+
+@pytest.mark.parametrize("fault, kind", [
+    ("nak", "NAK"),
+    ("garbage", "garbage"),
+    ("reset", "unexpected banner (board reset?)"),
+    ("slow", "reply timeout"),
+    ("silent", "reply timeout"),
+])
+def test_each_fault_stops_the_wheels_and_is_reported(fault, kind):
+    loop, fw = demo(fault)
+    s = loop.summary()
+    assert loop.mission.state is State.FAULTED and kind in s["detail"], s.get("detail")
+    assert s["drive"]["faults"][0] == kind
+    assert s["stopped"] and fw.commands[-1] == "stop" and fw.wheels == (0, 0)
+    # after the faulty mogo the host stops (and re-handshakes) before anything else moves
+    first_fault_mogo = max(i for i, c in enumerate(fw.commands) if c.startswith("mogo"))
+    assert "stop" in fw.commands[first_fault_mogo:]
+
+
+def test_reset_mid_run_reconnects_and_resumes_when_allowed():
+    loop, fw = demo("reset", resume=True)
+    s = loop.summary()
+    assert s["arrived"], s.get("detail")
+    assert s["drive"]["reconnects"] >= 1 and "unexpected banner (board reset?)" in s["drive"]["faults"]
+    i = len(fw.commands) - 1 - fw.commands[::-1].index("fw")  # the reconnect handshake
+    assert i > 1 and "stop" in fw.commands[i:i + 3]
+    assert fw.commands[-1] == "stop"
+
+
+def test_pty_vanishing_is_a_reported_fault_not_a_crash():
+    loop, fw = demo("vanish")
+    s = loop.summary()
+    assert loop.mission.state is State.FAULTED
+    assert "port lost" in s["drive"]["faults"]
+    assert s["stopped"] is False  # honest: nothing could confirm a stop on a dead line
+    assert any("FINAL STOP NOT CONFIRMED" in e for e in s.get("events", []))
+
+
+def test_replies_split_across_reads_and_byte_by_byte_are_framed():
+    async def main():
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        sink = CorowareSerialSink(os.ttyname(slave), 19200, KIN, reply_timeout_s=2.0)
+
+        async def firmware():
+            buf = b""
+            replies = {b"fw": b"Serializer 2.0", b"stop": b"ACK"}
+            answered = 0
+            while answered < 3:
+                await asyncio.get_running_loop().run_in_executor(None, lambda: None)
+                try:
+                    buf += os.read(master, 100)
+                except BlockingIOError:
+                    continue
+                while b"\r" in buf:
+                    line, _, buf = buf.partition(b"\r")
+                    reply = replies.get(line, b"ACK") + b"\r\n>"
+                    if answered == 0:  # a banner first, byte by byte
+                        reply = b"Robotics Connection\r\nSerializer v2\r\n>" + reply
+                    for k, byte in enumerate(reply):
+                        os.write(master, bytes([byte]))
+                        if answered != 1 or k % 3 == 0:
+                            await asyncio.sleep(0.001)  # the wire's pace: separate reads
+                    answered += 1
+
+        os.set_blocking(master, False)
+        fw = asyncio.ensure_future(firmware())
+        await sink.open()
+        await sink.stop()
+        firmware_name = sink.firmware
+        await sink.close()
+        await asyncio.wait_for(fw, 5)
+        os.close(master)
+        os.close(slave)
+        return firmware_name, sink
+
+    name, sink = asyncio.run(main())
+    assert name == "Serializer 2.0" and sink.faults == []
+
+
+@given(st.floats(-0.6, 0.6), st.floats(-3.0, 3.0))
+def test_conversion_round_trips_within_quantisation(v, w):
+    c1, c2, k = KIN.to_channels(v, w)
+    assert max(abs(c1), abs(c2)) <= KIN.max_ticks
+    v2, w2 = KIN.from_channels(c1, c2)
+    half = 0.5 * KIN.track_width_m * KIN.track_multiplier
+    dv = 0.5 / KIN.ticks_per_m  # half a tick on each wheel
+    assert abs(v2 - k * v) <= dv + 1e-12
+    assert abs(w2 - k * w) <= dv / half + 1e-12
+    if k < 1:  # saturated: both scaled by the same k, so the curvature is kept up to quantisation
+        assert max(abs(c1), abs(c2)) == KIN.max_ticks
+
+
+def test_channel_map_and_signs():
+    left_is_2 = Kinematics(left_channel=2, sign_1=-1, sign_2=1)
+    c1, c2, _ = left_is_2.to_channels(0.2, 0.5)  # turning left: right wheel faster
+    right, left = -c1, c2
+    assert right > left > 0
+    v2, w2 = left_is_2.from_channels(c1, c2)
+    q = 0.5 / left_is_2.ticks_per_m  # half a tick
+    assert math.isclose(v2, 0.2, abs_tol=q) and math.isclose(w2, 0.5, abs_tol=q / (0.5 * 0.3 * 1.875))
+
+
+def test_demo_cli_json_arrives(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "robotd.cli", "demo", "--json", "-q", "--out-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["arrived"] and s["stopped"] and Path(s["log"]).exists()
+    lines = Path(s["log"]).read_text().splitlines()
+    assert json.loads(lines[-1])["serial"] == "stop"
