@@ -103,6 +103,24 @@ drive:                # `robotd run`: which installed drive sink, and its option
   slip: 0.0           # mock: fraction of the commanded turn rate lost to skid (0 ≤ slip < 1)
   # record: calls.jsonl   # mock: write every call (t, send|stop, v, ω, true x, y, θ) on exit
 
+# drive:              # a CoroWare base over its Serializer/Element board
+#   type: coroware_serial
+#   port: /dev/ttyUSB0         # required; `robotd mock-firmware` prints a pty path to try it
+#   baud: 19200                # the board's default; a mogo round trip is ~13 ms at 19200
+#   reply_timeout_s: 0.1       # no prompt by then: fault
+#   resend_s: 0.1              # re-send the current command this often (the board has no timeout)
+#   resume_after_fault: false  # true: after a fault and reconnect, keep driving the mission
+#   vpid: "2:0:5:45"           # optional: set velocity PID p:i:d:loop at the handshake
+#   wheel_diameter_m: 0.1
+#   ticks_per_rev: 624         # encoder ticks per wheel revolution
+#   pid_period_s: 0.016667     # the vpid loop period: mogo values are ticks per period
+#   track_width_m: 0.3
+#   track_multiplier: 1.875    # skid-steer: effective track = width × this (calibrate it)
+#   left_channel: 1            # which mogo channel is the left side
+#   sign_1: 1                  # per-channel sign (+1/−1) so that positive is forward
+#   sign_2: -1
+#   max_ticks: 127             # board limit on |mogo value|; saturation keeps the curvature
+
 sim:                  # `robotd sim`
   dt: 0.01            # s, control period (zero-order hold, exact unicycle integration)
   duration_s: 20.0    # s, mission timeout in simulated time
