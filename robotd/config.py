@@ -20,6 +20,7 @@ from robotd.loop import LoopParams
 from robotd.outliers import GateParams
 from robotd.schema import ConfigError, Node
 from robotd.shapes import Circle, Shape, Superellipse
+from robotd.telemetry.bus import BusSettings
 from robotd.world import Pose, World
 
 
@@ -50,6 +51,7 @@ class Config:
     drive: dict[str, Any] = field(default_factory=lambda: {"type": "mock"})
     outliers: GateParams | None = field(default_factory=GateParams)
     lam_setting: float | None = None  # None: λ was chosen automatically
+    telemetry: BusSettings = field(default_factory=BusSettings)
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -177,6 +179,32 @@ def parse(data: Any, path: str = "<config>") -> Config:
     if not og.boolean("enabled", True):
         gate = None
     og.done()
+    tn = top.section("telemetry")
+    endpoints = {}
+    for k, dflt in (("listen", ["tcp/127.0.0.1:0"]), ("connect", [])):
+        v = tn.raw(k, dflt)
+        if not isinstance(v, list) or not all(isinstance(e, str) and "/" in e for e in v):
+            raise ConfigError(f"telemetry.{k}", f"expected a list of Zenoh endpoints (tcp/127.0.0.1:7447), got {v!r}")
+        endpoints[k] = tuple(v)
+    zconf = tn.raw("zenoh_config", None)
+    if zconf is not None:
+        zp = Path(str(zconf))
+        if not zp.is_absolute():
+            zp = Path(path).parent / zp
+        if not zp.is_file():
+            raise ConfigError("telemetry.zenoh_config", f"file not found: {zp}")
+        zconf = str(zp)
+    telemetry = BusSettings(
+        enabled=tn.boolean("enabled", True),
+        mode=tn.string("mode", "peer", choices=("peer", "client", "router")),
+        listen=endpoints["listen"],
+        connect=endpoints["connect"],
+        zenoh_config=zconf,
+        record=tn.boolean("record", True),
+        log_dir=tn.string("log_dir", "logs"),
+        queue_size=tn.integer("queue_size", 10000, ge=10),
+    )
+    tn.done()
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)
@@ -193,7 +221,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate, lam_setting)
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry)
 
 
 class MultiConfigError(ConfigError):

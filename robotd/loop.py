@@ -21,6 +21,7 @@ from robotd.controller import Controller
 from robotd.limits import Limits
 from robotd.mission import Mission, State
 from robotd.outliers import OutlierGate
+from robotd.telemetry.stages import StageTelemetry
 from robotd.world import Pose, World
 
 
@@ -91,11 +92,16 @@ class ControlLoop:
         params: LoopParams,
         on_progress: Callable[[Progress], None] | None = None,
         gate: OutlierGate | None = None,
+        telemetry: StageTelemetry | None = None,
     ):
         self.world, self.goal, self.controller, self.limits = world, goal, controller, limits
         self.source, self.sink, self.clock, self.p = source, sink, clock, params
         self.on_progress = on_progress
         self.gate = gate
+        self.tel = telemetry
+        self.counters_extra: Callable[[], dict] | None = None  # e.g. the recorder's drops
+        self._last: tuple | None = None  # (pose, controller command, limited command, prev) of this tick
+        self._published_state = ""
         self.raw_count = 0
         self.raw_latest: PoseSample | None = None
         self.mission = Mission()
@@ -124,10 +130,13 @@ class ControlLoop:
             async for p in self.source.poses():
                 self.raw_count += 1
                 self.raw_latest = p  # kept for telemetry alongside the filtered one
+                raw = p
                 if self.gate is not None:
                     p = self.gate.update(p)
-                    if p is None:
-                        continue
+                if self.tel is not None:
+                    self.tel.pose(raw, None if self.gate is None else p is not None)
+                if p is None:
+                    continue
                 self.latest = p
         except asyncio.CancelledError:
             raise
@@ -142,6 +151,8 @@ class ControlLoop:
 
     def _event(self, now: float, what: str) -> None:
         self.events.append((now, what))
+        if self.tel is not None:
+            self.tel.event(now, what)
 
     # --- the tick -------------------------------------------------------------------
     def _decide(self, now: float, t_mission: float) -> tuple[float, float] | None:
@@ -185,7 +196,9 @@ class ControlLoop:
         if cmd.arrived:
             m.finish(State.ARRIVED, "arrived")
             return None
-        return self.limits.apply(cmd.v, cmd.omega, *self._prev, 1.0 / self.p.rate_hz)
+        out = self.limits.apply(cmd.v, cmd.omega, *self._prev, 1.0 / self.p.rate_hz)
+        self._last = (pose, cmd, out, self._prev)
+        return out
 
     async def run(self) -> None:
         clock, st = self.clock, self.stats
@@ -209,7 +222,8 @@ class ControlLoop:
                 except Exception as e:  # noqa: BLE001 — a bug or bad number in any stage stops the wheels
                     self.mission.finish(State.FAULTED, "fault", f"controller: {type(e).__name__}: {e}")
                     cmd = None
-                st.compute.append(time.perf_counter() - c0)
+                compute = time.perf_counter() - c0
+                st.compute.append(compute)
                 st.ticks += 1
                 if cmd is None:
                     try:
@@ -225,6 +239,8 @@ class ControlLoop:
                         self.mission.finish(State.FAULTED, "fault", f"drive: {type(e).__name__}: {e}")
                     else:
                         self._prev = cmd
+                if self.tel is not None:
+                    self._publish(now, now - t0, compute, cmd is not None)
                 if self.on_progress is not None and now >= next_progress:
                     next_progress = now + 0.25 * clock.speed
                     self.on_progress(self.progress(now - t0))
@@ -250,6 +266,34 @@ class ControlLoop:
                 await self.sink.close()
         if self.on_progress is not None:
             self.on_progress(self.progress(st.elapsed))
+
+    def _publish(self, now: float, t: float, compute: float, commanded: bool) -> None:
+        """After the tick's I/O: what this tick saw and did, onto the bus."""
+        tel, st = self.tel, self.stats
+        k = st.ticks - 1
+        age = st.pose_age[-1] if self.latest is not None and st.pose_age else None
+        state = self.mission.state.value
+        tel.tick(k, t, now, st.lateness[-1], compute, age, state, commanded)
+        if commanded and self._last is not None:
+            pose, c, (v, w), prev = self._last
+            tel.cmd(k, t, now, pose, c, v, w, prev)
+        self._last = None
+        if state != self._published_state:
+            self._published_state = state
+            tel.mission(now, t, state, self.mission.reason, self.mission.detail)
+        tel.periodic(now, st.summary, self.counters)
+
+    def counters(self) -> dict:
+        out: dict = {"poses_received": self.raw_count}
+        if self.gate is not None:
+            out.update(rejected=self.gate.rejected, reacquired=self.gate.reacquired)
+        for name, obj in (("source", self.source), ("drive", self.sink)):
+            d = getattr(obj, "diagnostics", None)
+            if callable(d):
+                out[name] = d()
+        if self.counters_extra is not None:
+            out.update(self.counters_extra())
+        return out
 
     def progress(self, t: float) -> Progress:
         p = self.last_used

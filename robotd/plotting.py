@@ -131,3 +131,61 @@ def field_figure(world: World, field: ReferenceField, goal: Pose, n: int = 100, 
     ax.set_title(f"{title}: φ contours and reference field F" if title else "φ contours and reference field F")
     fig.tight_layout()
     return fig
+
+
+def log_figure(log, cfg, robot: str | None = None) -> Figure:  # noqa: ANN001 — Log, Config
+    """A recorded run: path with room, obstacles and goal; x, y, θ against time with the goal
+    values (Figs. 8–9); v and ω; raw against filtered pose, rejected spikes marked."""
+    def series(stream: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        msgs = log.stream(stream, robot)
+        if not msgs:
+            return (np.zeros(0),) * 4
+        t = np.array([m[1] for m in msgs], dtype=float) / 1e9  # sender's time: right under --speed too
+        x = np.array([m[2]["pose"]["position"]["x"] for m in msgs])
+        y = np.array([m[2]["pose"]["position"]["y"] for m in msgs])
+        q = [m[2]["pose"]["orientation"] for m in msgs]
+        th = np.array([2 * math.atan2(o["z"], o["w"]) for o in q])
+        return t, x, y, th
+
+    raw, filt, rej = series("pose/raw"), series("pose/filtered"), series("pose/rejected")
+    if not len(filt[0]):
+        filt = raw  # no outlier gate in that run
+    t0 = filt[0][0] if len(filt[0]) else 0.0
+    goal = cfg.goal
+    fig = plt.figure(figsize=(13, 8))
+    gs = fig.add_gridspec(5, 2, width_ratios=(1.1, 1))
+    ax = fig.add_subplot(gs[:, 0])
+    draw_world(ax, cfg.world, None, goal)
+    ax.plot(filt[1], filt[2], "b-", lw=1.2, label="path (filtered)")
+    if len(rej[0]):
+        ax.plot(rej[1], rej[2], "rx", ms=5, label="rejected poses")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{log.path.name}: path")
+    e = np.unwrap([wrap(a - goal.theta) for a in filt[3]]) if len(filt[3]) else np.zeros(0)
+    th_deg = np.degrees(goal.theta + e)
+    rows = ((filt[1], raw[1], goal.x, "x [m]"), (filt[2], raw[2], goal.y, "y [m]"),
+            (th_deg, None, goal.theta_deg, "θ [deg]"))
+    for i, (vals, rawvals, g, lab) in enumerate(rows):
+        a = fig.add_subplot(gs[i, 1])
+        if rawvals is not None and len(raw[0]):
+            a.plot(raw[0] - t0, rawvals, color="0.7", lw=0.8, label="raw")
+        a.plot(filt[0] - t0, vals, "b-", lw=1.2, label="filtered")
+        if len(rej[0]) and i < 2:
+            a.plot(rej[0] - t0, rej[1] if i == 0 else rej[2], "rx", ms=4, label="rejected")
+        a.axhline(g, color="r", ls="--", lw=0.8, label="goal")
+        a.set_ylabel(lab)
+        a.grid(alpha=0.3)
+        if i == 0:
+            a.legend(fontsize=7, loc="upper right")
+    cmds = log.stream("cmd", robot)
+    tc = np.array([m[1] for m in cmds], dtype=float) / 1e9 - t0
+    for i, (k, lab) in enumerate((("v", "v [m/s]"), ("omega", "ω [rad/s]"))):
+        a = fig.add_subplot(gs[3 + i, 1])
+        a.plot(tc, [m[2][k] for m in cmds], "k-", lw=1.0, label=k)
+        a.plot(tc, [m[2][k + "_raw"] for m in cmds], color="tab:orange", lw=0.8, ls=":", label=k + " before limits")
+        a.set_ylabel(lab)
+        a.grid(alpha=0.3)
+        if i == 1:
+            a.set_xlabel("t [s]")
+    fig.tight_layout()
+    return fig

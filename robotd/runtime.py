@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import signal
+import time
 from collections.abc import Callable
+from pathlib import Path
+
+import yaml
 
 from robotd import adapters
 from robotd.adapters import AdapterContext
@@ -13,6 +18,9 @@ from robotd.config import Config
 from robotd.loop import ControlLoop, Progress
 from robotd.outliers import OutlierGate
 from robotd.schema import ConfigError
+from robotd.telemetry.bus import PREFIX, Bus, open_session
+from robotd.telemetry.recorder import Recorder
+from robotd.telemetry.stages import StageTelemetry
 
 SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
@@ -32,8 +40,48 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
             "--speed", f"only allowed when every adapter is simulated; {', '.join(real)} is real hardware"
         )
     gate = OutlierGate(cfg.outliers) if cfg.outliers is not None else None
-    return ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
+    loop = ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
                        on_progress, gate)
+    loop.telemetry_parts = None
+    return loop
+
+
+def attach_telemetry(loop: ControlLoop, cfg: Config) -> None:
+    """Open the Zenoh session, publish every stage, and (by default) record our own key space."""
+    s = cfg.telemetry
+    if not s.enabled:
+        return
+    session = open_session(s)
+    bus = Bus(session, cfg.robot_id)
+    rec = None
+    if s.record:
+        name = f"{cfg.robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
+        rec = Recorder(session, f"{PREFIX}/{cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
+                       metadata=log_metadata(cfg)).start()
+        loop.counters_extra = lambda: {"recorder_dropped": rec.dropped}
+    loop.tel = StageTelemetry(bus.publish, cfg.world, cfg.goal, time.time() - loop.clock.now())
+    loop.telemetry_parts = (session, bus, rec)
+
+
+def log_metadata(cfg: Config, kind: str = "run") -> dict[str, dict[str, str]]:
+    """What a log needs to be replayed without its config file: the config, the goal actually
+    used (after --goal), and whether limits applied (a daemon run) or not (`robotd sim`)."""
+    return {"robotd.config": {"yaml": yaml.safe_dump(cfg.raw, sort_keys=False), "path": cfg.path},
+            "robotd.run": {"robot_id": cfg.robot_id, "kind": kind,
+                           "goal": json.dumps([cfg.goal.x, cfg.goal.y, cfg.goal.theta]),
+                           "rate_hz": repr(cfg.loop.rate_hz)}}
+
+
+def detach_telemetry(loop: ControlLoop) -> str | None:
+    parts = getattr(loop, "telemetry_parts", None)
+    if not parts:
+        return None
+    session, bus, rec = parts
+    if rec is not None:
+        rec.stop()
+    bus.close()
+    session.close()
+    return str(rec.path) if rec is not None else None
 
 
 async def run_loop(loop: ControlLoop) -> int | None:
@@ -59,8 +107,14 @@ def run_mission(cfg: Config, speed: float = 1.0,
                 on_progress: Callable[[Progress], None] | None = None) -> tuple[dict, int]:
     """Run one mission; returns (summary, exit code: 0 arrived, 1 not, 130/143 on a signal)."""
     loop = build(cfg, speed, on_progress)
-    sig_code = asyncio.run(run_loop(loop))
+    attach_telemetry(loop, cfg)
+    try:
+        sig_code = asyncio.run(run_loop(loop))
+    finally:
+        log = detach_telemetry(loop)
     summary = loop.summary()
+    if log:
+        summary["log"] = log
     if sig_code is not None:
         return summary, sig_code
     return summary, 0 if summary["arrived"] else 1

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from robotd.adapters import PoseSample
 from robotd.angles import wrap
 from robotd.controller import Controller
+from robotd.telemetry.stages import StageTelemetry
 from robotd.world import Pose, World
 
 
@@ -77,7 +79,8 @@ def pose_errors(goal: Pose, x: float, y: float, th: float) -> tuple[float, float
 
 
 def simulate(
-    world: World, goal: Pose, start: Pose, controller: Controller, dt: float, duration_s: float
+    world: World, goal: Pose, start: Pose, controller: Controller, dt: float, duration_s: float,
+    telemetry: StageTelemetry | None = None,
 ) -> SimResult:
     """Run the controller against the ideal unicycle with a zero-order hold of period dt.
 
@@ -92,10 +95,21 @@ def simulate(
     detail = ""
     t = 0.0
     controller.reset()
+    tel = telemetry
+    if tel is not None:
+        tel.mission(0.0, 0.0, "running")
     for i in range(steps + 1):
         t = i * dt
         cmd = controller.compute(x, y, th, t)
         traj.append(t, x, y, th, cmd.v, cmd.omega, cmd.sigma)
+        if tel is not None:
+            pose = PoseSample(t, x, y, th)
+            tel.pose(pose, None)
+            tel.tick(i, t, t, 0.0, 0.0, 0.0, "arrived" if cmd.arrived else "running", not cmd.arrived)
+            if not cmd.arrived:
+                prev = (traj.v[-2], traj.omega[-2]) if len(traj.v) > 1 else (0.0, 0.0)
+                tel.cmd(i, t, t, pose, cmd, cmd.v, cmd.omega, prev)
+            tel.periodic(t, None, lambda: {})
         if cmd.arrived:
             reason = "arrived"
             break
@@ -110,4 +124,7 @@ def simulate(
             traj.append(t, x, y, th, 0.0, 0.0, cmd.sigma)
             break
     pe, he = pose_errors(goal, x, y, th)
+    if tel is not None:
+        state = {"arrived": "arrived", "timeout": "aborted"}.get(reason, "faulted")
+        tel.mission(t, t, state, reason, detail)
     return SimResult(reason == "arrived", reason, Pose(x, y, th), pe, he, min_clear, t, traj, detail)

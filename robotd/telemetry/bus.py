@@ -1,0 +1,87 @@
+"""The Zenoh session of a daemon and its publishers.
+
+Safe by default (spec/telemetry.md): multicast scouting is always switched off, the
+session listens on loopback only unless the config says otherwise, and nothing here
+ever names a non-loopback address. A lab network uses ``telemetry.zenoh_config``: a
+Zenoh JSON5 config file (authentication, TLS, access control) that robotd loads first
+and then only overrides scouting, mode and endpoints it was given explicitly.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+PREFIX = "robotd"
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    enabled: bool = True
+    mode: str = "peer"  # peer | client | router
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    connect: tuple[str, ...] = ()
+    zenoh_config: str | None = None  # path to a Zenoh JSON5 config (auth, ACL, TLS)
+    record: bool = True
+    log_dir: str = "logs"
+    queue_size: int = 10000
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def zenoh_config(s: BusSettings) -> zenoh.Config:
+    conf = zenoh.Config.from_file(s.zenoh_config) if s.zenoh_config else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(s.mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "true")
+    if s.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(s.listen)))
+    if s.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(s.connect)))
+    return conf
+
+
+def open_session(s: BusSettings) -> zenoh.Session:
+    return zenoh.open(zenoh_config(s))
+
+
+def key(robot_id: str, stream: str) -> str:
+    return f"{PREFIX}/{robot_id}/{stream}"
+
+
+def wall_attachment(t_wall: float) -> bytes:
+    """The sender's wall-clock time (ns) travels as the sample's attachment: MCAP publish_time."""
+    return struct.pack("<q", int(t_wall * 1e9))
+
+
+def read_wall_attachment(att) -> int | None:  # noqa: ANN001 — a zenoh ZBytes or None
+    if att is None:
+        return None
+    b = att.to_bytes()
+    return struct.unpack("<q", b)[0] if len(b) == 8 else None
+
+
+class Bus:
+    """Publishes dicts as JSON under robotd/<robot_id>/<stream>."""
+
+    def __init__(self, session: zenoh.Session, robot_id: str):
+        self.session = session
+        self.robot_id = robot_id
+        self._pubs: dict[str, Any] = {}
+        self.published = 0
+
+    def publish(self, stream: str, msg: dict, t_wall: float | None = None) -> None:
+        pub = self._pubs.get(stream)
+        if pub is None:
+            pub = self._pubs[stream] = self.session.declare_publisher(key(self.robot_id, stream))
+        pub.put(json.dumps(msg, separators=(",", ":")), attachment=wall_attachment(t_wall or time.time()))
+        self.published += 1
+
+    def close(self) -> None:
+        for p in self._pubs.values():
+            p.undeclare()
+        self._pubs.clear()

@@ -1,0 +1,52 @@
+"""Builders for the messages of robotd/telemetry/schemas.py."""
+
+from __future__ import annotations
+
+import math
+
+from robotd.world import Pose, World
+
+FRAME = "world"
+
+
+def stamp(t_wall: float) -> dict:
+    sec = int(t_wall)
+    return {"sec": sec, "nsec": min(999_999_999, int(round((t_wall - sec) * 1e9)))}
+
+
+def _pose(x: float, y: float, theta: float) -> dict:
+    return {"position": {"x": x, "y": y, "z": 0.0},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}}
+
+
+def pose_in_frame(x: float, y: float, theta: float, t_wall: float) -> dict:
+    return {"timestamp": stamp(t_wall), "frame_id": FRAME, "pose": _pose(x, y, theta)}
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> dict:
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def _loop(points, color: dict, thickness: float) -> dict:
+    return {"type": 1, "pose": _pose(0, 0, 0), "thickness": thickness, "scale_invariant": False,
+            "points": [{"x": float(x), "y": float(y), "z": 0.0} for x, y in points],
+            "color": color, "colors": [], "indices": []}
+
+
+def _entity(eid: str, t_wall: float, **prims) -> dict:
+    return {"timestamp": stamp(t_wall), "frame_id": FRAME, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
+            "frame_locked": False, "metadata": [], **prims}
+
+
+def scene_update(world: World, goal: Pose, t_wall: float) -> dict:
+    """Room, obstacles (true outlines, and the C-space ones when the robot has a radius), goal frame."""
+    ents = [_entity("room", t_wall, lines=[_loop(world.room.boundary(128), _color(0, 0, 0), 0.02)])]
+    for i, o in enumerate(world.obstacles):
+        ents.append(_entity(f"obstacle/{i}", t_wall, lines=[_loop(o.boundary(64), _color(0.5, 0.5, 0.5), 0.02)]))
+    if world.robot_radius > 0:
+        ents.append(_entity("c-space", t_wall, lines=[_loop(s.boundary(64), _color(0.3, 0.3, 0.3, 0.5), 0.005)
+                                                      for s in (world.c_room, *world.c_obstacles)]))
+    ents.append(_entity("goal", t_wall, arrows=[{"pose": _pose(goal.x, goal.y, goal.theta), "shaft_length": 0.15,
+                                                 "shaft_diameter": 0.02, "head_length": 0.05, "head_diameter": 0.05,
+                                                 "color": _color(1, 0, 0)}]))
+    return {"deletions": [], "entities": ents}

@@ -1,0 +1,27 @@
+"""Put a log back on Zenoh at its original pace (× speed), for live viewers."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from robotd.telemetry.bus import BusSettings, open_session, wall_attachment
+from robotd.telemetry.logread import Log
+
+
+def republish(log: Log, settings: BusSettings, speed: float = 1.0) -> int:
+    msgs = sorted(((t, topic, m) for topic, ms in log.messages.items() for t, _, m in ms), key=lambda x: x[0])
+    if not msgs:
+        return 0
+    session = open_session(settings)
+    try:
+        t0_log, t0 = msgs[0][0], time.monotonic()
+        for t, topic, m in msgs:
+            due = t0 + (t - t0_log) / 1e9 / speed
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)  # pacing the replay, not synchronising anything
+            session.put(topic, json.dumps(m), attachment=wall_attachment(t / 1e9))
+    finally:
+        session.close()
+    return len(msgs)

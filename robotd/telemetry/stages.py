@@ -1,0 +1,71 @@
+"""What the control loop tells the bus, stage by stage (streams: telemetry/schemas.py).
+
+``emit(stream, message, t_wall)`` is the only outlet: the daemon publishes on Zenoh,
+`robotd sim` writes straight into its MCAP log. Wall time is ``wall0 + clock time``, so
+a simulated run's log is a function of its config and seed alone.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+
+from robotd.adapters import PoseSample
+from robotd.controller import Command
+from robotd.telemetry import messages
+from robotd.world import Pose, World
+
+Emit = Callable[[str, dict, float], None]
+
+
+class StageTelemetry:
+    def __init__(self, emit: Emit, world: World, goal: Pose, wall0: float):
+        self.emit, self.world, self.goal, self.wall0 = emit, world, goal, wall0
+        self.next_periodic = 0.0
+
+    def wall(self, t: float) -> float:
+        return self.wall0 + t
+
+    def pose(self, p: PoseSample, accepted: bool | None) -> None:
+        w = self.wall(p.t)
+        msg = messages.pose_in_frame(p.x, p.y, p.theta, w)
+        self.emit("pose/raw", msg, w)
+        if accepted is not None:
+            self.emit("pose/filtered" if accepted else "pose/rejected", msg, w)
+
+    def tick(self, k: int, t: float, now: float, lateness: float, compute: float, pose_age: float | None,
+             state: str, commanded: bool) -> None:
+        self.emit("tick", {"t": t, "k": k, "lateness_ms": lateness * 1e3, "compute_ms": compute * 1e3,
+                           "pose_age_ms": None if pose_age is None else pose_age * 1e3, "state": state,
+                           "commanded": commanded}, self.wall(now))
+
+    def cmd(self, k: int, t: float, now: float, pose: PoseSample, c: Command, v: float, w: float,
+            prev: tuple[float, float]) -> None:
+        s = c.sample
+        msg = {"t": t, "k": k, "pose": {"t": pose.t, "x": pose.x, "y": pose.y, "theta": pose.theta},
+               "sigma": c.sigma, "v_raw": c.v, "omega_raw": c.omega, "v": v, "omega": w, "prev": list(prev),
+               "theta_d": c.theta_d}
+        if s is not None:
+            msg.update(phi=s.phi, s_d=s.s_d, F=list(s.F))
+        self.emit("cmd", msg, self.wall(now))
+
+    def mission(self, now: float, t: float, state: str, reason: str = "", detail: str = "") -> None:
+        self.emit("mission", {"t": t, "state": state, "reason": reason, "detail": detail,
+                              "goal": [self.goal.x, self.goal.y, math.degrees(self.goal.theta)]}, self.wall(now))
+
+    def event(self, now: float, text: str) -> None:
+        self.emit("diagnostics", {"t": now, "event": text}, self.wall(now))
+
+    def periodic(self, now: float, loop_stats: Callable[[], dict] | None, counters: Callable[[], dict]) -> None:
+        """Scene, loop statistics and counters, at most once per clock second (computed only then)."""
+        if now < self.next_periodic:
+            return
+        self.next_periodic = now + 1.0
+        w = self.wall(now)
+        self.emit("scene", messages.scene_update(self.world, self.goal, w), w)
+        if loop_stats is not None:
+            ls = loop_stats()
+            self.emit("loop", {"t": now, **{k: ls[k] for k in (
+                "rate_hz", "ticks", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms", "overruns")}}, w)
+        self.emit("diagnostics", {"t": now, "counters": json.loads(json.dumps(counters(), default=str))}, w)
