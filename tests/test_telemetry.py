@@ -1,0 +1,156 @@
+"""Telemetry: Zenoh bus → MCAP recorder, crash safety, replay, plot."""
+
+import json
+import select
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+from robotd.telemetry.logread import read_log
+
+ROOT = Path(__file__).resolve().parent.parent
+SIM = ROOT / "configs" / "sim.yaml"
+
+
+def cfg_file(tmp_path, **telemetry):
+    data = yaml.safe_load(SIM.read_text())
+    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), **telemetry}
+    p = tmp_path / "sim.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def robotd(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True,
+                          timeout=180, **kw)
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("run")
+    r = robotd("run", str(cfg_file(tmp)), "--speed", "10", "--json", "-q")
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_recorded_run_reads_back_with_schemas_counts_and_order(recorded_run):
+    path = recorded_run["log"]
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes  # clean stop: summary and index
+        counts: dict[str, int] = {}
+        last: dict[str, int] = {}
+        validators = {}
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            assert schema is not None and schema.encoding == "jsonschema" and channel.message_encoding == "json"
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            assert msg.log_time >= last.get(channel.topic, 0)  # per channel, in order
+            last[channel.topic] = msg.log_time
+            if schema.name in ("foxglove.PoseInFrame", "foxglove.SceneUpdate"):
+                v = validators.setdefault(schema.name, jsonschema.Draft7Validator(json.loads(schema.data)))
+                v.validate(json.loads(msg.data))
+    ticks = recorded_run["loop"]["ticks"]
+    assert counts["robotd/sim1/tick"] == ticks
+    commanded = sum(1 for _, _, m in read_log(path).stream("tick") if m["commanded"])
+    assert counts["robotd/sim1/cmd"] == commanded > 0.9 * ticks
+    assert counts["robotd/sim1/scene"] >= 1 and counts["robotd/sim1/pose/filtered"] > ticks
+    assert {"robotd/sim1/mission", "robotd/sim1/loop", "robotd/sim1/diagnostics"} <= set(counts)
+    assert set(validators) == {"foxglove.PoseInFrame", "foxglove.SceneUpdate"}
+
+
+def test_replay_of_a_daemon_run_gives_identical_commands(recorded_run):
+    r = robotd("replay", recorded_run["log"], "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout)
+    assert out["identical"] and out["commands"] > 100 and out["max_abs_diff"]["omega"] == 0.0
+
+
+def test_replay_of_a_sim_run_is_identical_and_a_changed_gain_is_not(tmp_path):
+    r = robotd("sim", str(ROOT / "configs" / "paper-s2-hybrid.yaml"), "--json", "--no-plot", "--out-dir",
+               str(tmp_path))
+    log = json.loads(r.stdout)["log"]
+    same = robotd("replay", log, "--json")
+    assert same.returncode == 0 and json.loads(same.stdout)["identical"]
+    data = yaml.safe_load((ROOT / "configs" / "paper-s2-hybrid.yaml").read_text())
+    data["controller"]["k2"] = 12.0
+    p = tmp_path / "k2.yaml"
+    p.write_text(yaml.safe_dump(data))
+    other = robotd("replay", log, "--config", str(p), "--json")
+    assert other.returncode == 1
+    out = json.loads(other.stdout)
+    assert not out["identical"] and out["max_abs_diff"]["omega_raw"] > 0 and out["rms_diff"]["omega_raw"] > 0
+
+
+def _run_until(tmp_path, t_min):
+    p = cfg_file(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "robotd.cli", "run", str(p), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t = 0.0
+    while t < t_min:
+        ready, _, _ = select.select([proc.stderr], [], [], 30)
+        assert ready, "no progress"
+        line = proc.stderr.readline()
+        assert line, "daemon ended early"
+        t = float(line.split("t=")[1].split("s")[0])
+    return proc, t
+
+
+def test_sigkill_loses_at_most_about_a_second(tmp_path):
+    proc, t_seen = _run_until(tmp_path, 2.0)
+    try:
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    (path,) = (tmp_path / "logs").glob("*.mcap")
+    log = read_log(path)
+    assert not log.complete  # no summary after a SIGKILL …
+    ticks = log.stream("tick")
+    assert ticks  # … but everything up to the last chunk reads back
+    assert t_seen - ticks[-1][2]["t"] <= 1.0
+    assert log.config_yaml() is not None
+
+
+def test_sigterm_writes_summary_and_index(tmp_path):
+    proc, _ = _run_until(tmp_path, 1.0)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 143
+    s = json.loads(out)
+    with open(s["log"], "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.chunk_indexes and summary.statistics.message_count > 0
+    assert read_log(s["log"]).complete
+
+
+def test_plot_has_the_expected_axes_and_series(recorded_run):
+    from robotd import plotting
+    from robotd.replay import config_from_log
+
+    log = read_log(recorded_run["log"])
+    fig = plotting.log_figure(log, config_from_log(log), "sim1")
+    labels = [a.get_ylabel() for a in fig.axes]
+    assert labels == ["y [m]", "x [m]", "y [m]", "θ [deg]", "v [m/s]", "ω [rad/s]"]
+    path_ax, x_ax = fig.axes[0], fig.axes[1]
+    assert "path (filtered)" in [ln.get_label() for ln in path_ax.lines]
+    assert {"raw", "filtered", "goal"} <= {ln.get_label() for ln in x_ax.lines}
+    goal_line = next(ln for ln in x_ax.lines if ln.get_label() == "goal")
+    assert goal_line.get_ydata()[0] == 0.0  # S1 goal x
+    assert len(fig.axes[4].lines[0].get_xdata()) > 100  # v series
+
+
+def test_plot_cli_writes_png(recorded_run, tmp_path):
+    out = tmp_path / "p.png"
+    r = robotd("plot", recorded_run["log"], "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    r = robotd("plot", str(tmp_path / "missing.mcap"))
+    assert r.returncode == 2 and "log not found" in r.stderr
