@@ -20,8 +20,6 @@ from mcap.writer import CompressionType, Writer
 from robotd.telemetry.bus import PREFIX, read_wall_attachment
 from robotd.telemetry.schemas import schema_for
 
-_STOP = object()
-
 
 def stream_of(topic: str) -> str:
     """robotd/<robot>/<stream…> → <stream…>"""
@@ -78,6 +76,8 @@ class Recorder:
         self.q: queue.Queue = queue.Queue(queue_size)
         self.dropped = 0
         self.received = 0
+        self.batch_s = 0.05
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="robotd-recorder", daemon=True)
         self._sub = None
 
@@ -96,33 +96,28 @@ class Recorder:
         return self
 
     def _run(self) -> None:
+        # Wake every `batch_s` and drain everything queued, rather than waking per message:
+        # each wake-up competes for the GIL with the control loop's thread.
         last_flush = time.monotonic()
         dirty = False
-        while True:
-            try:
-                item = self.q.get(timeout=self.flush_s)
-            except queue.Empty:
-                item = None
-            if item is _STOP:
-                break
-            if item is not None:
+        stopping = False
+        while not stopping:
+            stopping = self._stop.wait(self.batch_s)
+            while True:
+                try:
+                    item = self.q.get_nowait()
+                except queue.Empty:
+                    break
                 self.log.write(*item)
                 dirty = True
             if dirty and time.monotonic() - last_flush >= self.flush_s:
                 self.log.flush()
                 last_flush, dirty = time.monotonic(), False
-        while True:  # drain what arrived before the stop
-            try:
-                item = self.q.get_nowait()
-            except queue.Empty:
-                break
-            if item is not _STOP:
-                self.log.write(*item)
         self.log.close()
 
     def stop(self) -> None:
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
-        self.q.put(_STOP)
+        self._stop.set()
         self._thread.join(timeout=10)

@@ -18,6 +18,7 @@ cmd                       robotd.Command          every tick that commands: pose
 mission                   robotd.Mission          on every state change
 loop                      robotd.LoopStats        1 Hz
 diagnostics               robotd.Diagnostics      events and 1 Hz counters
+status                    robotd.Status           1 Hz from `robotd serve` (idle or not)
 ========================  ======================  =====================================
 """
 
@@ -82,6 +83,8 @@ MISSION = obj("robotd.Mission", {"t": NUM, "state": STR, "reason": STR, "detail"
                                  "goal": {"type": "array", "items": NUM}}, ["t", "state"])
 LOOP_STATS = obj("robotd.LoopStats", {"t": NUM, "rate_hz": NUM, "ticks": INT, "lateness_p50_ms": NUM,
                                       "lateness_p99_ms": NUM, "lateness_max_ms": NUM, "overruns": INT})
+STATUS = obj("robotd.Status", {"robot": STR, "state": STR, "goal": {"type": ["array", "null"]}, "missions": INT,
+                               "refusals": INT, "last": {"type": ["object", "null"]}}, ["robot", "state"])
 DIAGNOSTICS = obj("robotd.Diagnostics", {"t": NUM, "event": STR, "counters": {"type": "object"}}, ["t"])
 
 STREAMS: dict[str, dict] = {
@@ -94,6 +97,7 @@ STREAMS: dict[str, dict] = {
     "mission": MISSION,
     "loop": LOOP_STATS,
     "diagnostics": DIAGNOSTICS,
+    "status": STATUS,
 }
 
 

@@ -1,0 +1,192 @@
+"""Fleet and mission control over Zenoh: three daemons, one router-mode recorder, on loopback."""
+
+import json
+import select
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+import zenoh
+
+from robotd.telemetry.bus import BusSettings, open_session
+from robotd.telemetry.logread import read_log
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = [sys.executable, "-m", "robotd.cli"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_line(proc, needle: str, timeout: float = 30) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], deadline - time.monotonic())
+        if not ready:
+            break
+        line = proc.stderr.readline()
+        if needle in line:
+            return line
+        if not line:
+            break
+    raise AssertionError(f"{needle!r} not seen")
+
+
+class Procs:
+    def __init__(self):
+        self.ps: list[subprocess.Popen] = []
+
+    def start(self, *args, cwd=None) -> subprocess.Popen:
+        p = subprocess.Popen([*PY, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+        self.ps.append(p)
+        return p
+
+    def close(self):
+        for p in self.ps:
+            if p.poll() is None:
+                p.terminate()
+        for p in self.ps:
+            try:
+                p.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
+
+
+@pytest.fixture
+def procs():
+    ps = Procs()
+    yield ps
+    ps.close()
+
+
+def daemon_cfg(tmp_path, robot, port, zconf=None):
+    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    d["robot"]["id"] = robot
+    d["telemetry"] = {"mode": "peer", "listen": [], "connect": [f"tcp/127.0.0.1:{port}"], "record": False}
+    if zconf:
+        d["telemetry"]["zenoh_config"] = str(zconf)
+    p = tmp_path / f"{robot}.yaml"
+    p.write_text(yaml.safe_dump(d))
+    return p
+
+
+def ask(port, robot, op, payload=None, zconf=None, timeout=5.0):
+    """In-process client query; (ok, body) or None when nobody answered."""
+    s = open_session(BusSettings(mode="client", listen=(), connect=(f"tcp/127.0.0.1:{port}",),
+                                 zenoh_config=str(zconf) if zconf else None))
+    try:
+        for r in s.get(f"robotd/{robot}/mission/{op}", payload=json.dumps(payload) if payload else None,
+                       timeout=timeout):
+            body = (r.ok or r.err).payload.to_bytes()
+            return (r.ok is not None, json.loads(body))
+    finally:
+        s.close()
+    return None
+
+
+def until(pred, timeout=30.0):
+    """Poll a Zenoh query until ``pred`` holds; each query is itself bounded by its timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+    raise AssertionError("condition not reached")
+
+
+def test_fleet_meets_through_a_router_recorder_and_missions_reach_one_robot(tmp_path, procs):
+    port = free_port()
+    rec_out = tmp_path / "fleet.mcap"
+    rec = procs.start("record", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}", "--out", str(rec_out))
+    wait_line(rec, "recording")
+    for r in ("r1", "r2", "r3"):
+        d = procs.start("serve", str(daemon_cfg(tmp_path, r, port)), "--speed", "5")
+        wait_line(d, "serving")
+    for r in ("r1", "r2", "r3"):  # each reachable through the router
+        until(lambda r=r: ask(port, r, "status", timeout=1.0))
+    r = subprocess.run([*PY, "mission", "start", "--robot", "r2", "--goal", "0,0,0", "--connect",
+                        f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and json.loads(r.stdout)["accepted"], r.stderr
+    busy = subprocess.run([*PY, "mission", "start", "--robot", "r2", "--goal", "0,0,0", "--connect",
+                           f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+    assert busy.returncode == 1 and "a mission is running" in busy.stderr
+    for bad, why in (({"goal": "here"}, "malformed request"), ({"goal": [0.4, 0.4, 0]}, "contains the goal pose")):
+        ok, body = ask(port, "r1", "start", bad)
+        assert not ok and why in body["error"]
+    done = until(lambda: (s := ask(port, "r2", "status", timeout=1.0)) and s[1]["state"] == "idle"
+                 and s[1]["last"] and s[1])
+    assert done["last"]["arrived"] and done["missions"] == 1
+    for other in ("r1", "r3"):
+        ok, st = ask(port, other, "status")
+        assert st["missions"] == 0 and st["state"] == "idle"
+    assert ask(port, "r1", "status")[1]["refusals"] == 2
+    live = subprocess.run([*PY, "status", "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True,
+                          timeout=60)
+    assert live.returncode == 0 and {"r1: idle", "r2: idle", "r3: idle"} <= set(live.stdout.split("\n"))
+    procs.close()
+    log = read_log(rec_out)
+    assert log.complete and log.robots == ["r1", "r2", "r3"]
+    assert log.stream("cmd", "r2") and not log.stream("cmd", "r1") and not log.stream("cmd", "r3")
+    refusals = [m for _, _, m in log.stream("diagnostics", "r1") if "refused" in m.get("event", "")]
+    assert len(refusals) == 2  # refusals are reported on the bus
+
+
+def auth_configs(tmp_path):
+    """The shipped lab configs, with the users file made absolute for this test."""
+    src = ROOT / "configs" / "zenoh"
+    text = (src / "router-auth.json5").read_text().replace('"users.txt"', json.dumps(str(src / "users.txt")))
+    router = tmp_path / "router.json5"
+    router.write_text(text)
+    return router, {u: src / f"{u}.json5" for u in ("robot", "operator", "viewer")}
+
+
+def test_authentication_and_access_control_on_the_mission_key_space(tmp_path, procs):
+    router, users = auth_configs(tmp_path)
+    port = free_port()
+    rec = procs.start("record", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}", "--zenoh-config",
+                      str(router), "--out", str(tmp_path / "lab.mcap"))
+    wait_line(rec, "recording")
+    d = procs.start("serve", str(daemon_cfg(tmp_path, "lab1", port, users["robot"])), "--speed", "5")
+    wait_line(d, "serving")
+    until(lambda: ask(port, "lab1", "status", zconf=users["operator"], timeout=1.0))
+    # no credentials: the session cannot even join, and the CLI says so
+    anon = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
+                           f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+    assert anon.returncode == 1 and "cannot reach the Zenoh network" in anon.stderr
+    with pytest.raises(zenoh.ZError):
+        open_session(BusSettings(mode="client", listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+    # authenticated but not allowed on the mission key space
+    viewer = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
+                             f"tcp/127.0.0.1:{port}", "--zenoh-config", str(users["viewer"])],
+                            capture_output=True, text=True, timeout=60)
+    assert viewer.returncode == 1 and "no robot 'lab1' answered" in viewer.stderr
+    assert ask(port, "lab1", "status", zconf=users["operator"])[1]["missions"] == 0  # nothing moved
+    ok = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
+                         f"tcp/127.0.0.1:{port}", "--zenoh-config", str(users["operator"])],
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+
+
+def test_local_cli_works_unconfigured_on_loopback(tmp_path, procs):
+    port = free_port()
+    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    d["telemetry"] = {"listen": [f"tcp/127.0.0.1:{port}"], "record": False}
+    p = tmp_path / "solo.yaml"
+    p.write_text(yaml.safe_dump(d))
+    srv = procs.start("serve", str(p), "--speed", "5")
+    wait_line(srv, "serving")
+    until(lambda: ask(port, "sim1", "status", timeout=1.0))
+    r = subprocess.run([*PY, "mission", "status", "--robot", "sim1", "--connect", f"tcp/127.0.0.1:{port}"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and json.loads(r.stdout)["state"] == "idle"
+    r = subprocess.run([*PY, "mission", "abort", "--robot", "sim1", "--connect", f"tcp/127.0.0.1:{port}"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "no mission is running" in r.stderr
