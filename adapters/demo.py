@@ -15,6 +15,7 @@ from robotd import runtime
 from robotd.clock import ScaledClock
 from robotd.config import Config
 from robotd.loop import ControlLoop, Progress
+from robotd.schema import ConfigError
 from robotd_adapters.coroware_mock import MockFirmware
 from robotd_adapters.sim import SimRobot
 from robotd_adapters.vicon_emit import Faults, ViconEmitter
@@ -23,7 +24,8 @@ from robotd_adapters.vicon_emit import Faults, ViconEmitter
 async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
                    on_progress: Callable[[Progress], None] | None = None,
                    on_ready: Callable[[MockFirmware, ControlLoop], None] | None = None,
-                   ) -> tuple[ControlLoop, MockFirmware, int | None]:
+                   log_dir: Path | None = None) -> tuple[ControlLoop, MockFirmware, int | None]:
+    """Run the demo; with ``log_dir`` the run is also published on Zenoh and recorded to MCAP there."""
     clock = ScaledClock()
     assert cfg.start is not None
     robot = SimRobot(clock, cfg.start.x, cfg.start.y, cfg.start.theta)
@@ -38,6 +40,12 @@ async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
     await fw.start()
     cfg = replace(cfg, drive={**cfg.drive, "port": fw.path})
     loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
+    if log_dir is not None:
+        tel = replace(cfg.telemetry, log_dir=str(log_dir))
+        try:
+            runtime.attach_telemetry(loop, replace(cfg, telemetry=tel))
+        except ConfigError:  # the usual port is taken (another daemon): a demo can use any
+            runtime.attach_telemetry(loop, replace(cfg, telemetry=replace(tel, listen=("tcp/127.0.0.1:0",))))
     src = loop.source
 
     async def emit() -> None:
@@ -56,12 +64,14 @@ async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
     finally:
         task.cancel()
         fw.close()
+        loop.log_path = runtime.detach_telemetry(loop)
     return loop, fw, code
 
 
-def write_log(out_dir: Path, robot_id: str, summary: dict, fw: MockFirmware) -> Path:
+def write_serial_log(out_dir: Path, robot_id: str, summary: dict, fw: MockFirmware) -> Path:
+    """The serial side of the demo (what the board was told), next to the MCAP log."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"demo-{robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.jsonl"
+    path = out_dir / f"demo-{robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-serial.jsonl"
     with path.open("w", encoding="utf-8") as fh:
         fh.write(json.dumps({"summary": summary}) + "\n")
         for t, cmd in fw.received:

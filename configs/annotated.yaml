@@ -73,6 +73,8 @@ loop:                 # `robotd run`
   mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1
   resume_after_stale: true # false: a stale pose aborts the mission instead of holding until poses return
 
+# pose_source: {type: replay, file: logs/robot1-….mcap, stream: pose/raw}  # a recorded run's poses
+
 pose_source:          # `robotd run`: which installed pose source, and its options
   type: sim           # entry point in group robotd.pose_sources; an unknown name lists the installed ones
   rate_hz: 100        # sim: pose stream rate
@@ -120,6 +122,18 @@ drive:                # `robotd run`: which installed drive sink, and its option
 #   sign_1: 1                  # per-channel sign (+1/−1) so that positive is forward
 #   sign_2: -1
 #   max_ticks: 127             # board limit on |mogo value|; saturation keeps the curvature
+
+telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`)
+  enabled: true
+  mode: peer          # peer | client | router (Zenoh session mode)
+  listen: [tcp/127.0.0.1:7447]   # loopback by default; the local CLI connects here unconfigured
+  connect: []         # e.g. [tcp/127.0.0.1:7447] to join a router (a fleet, a ground station)
+  # zenoh_config: zenoh/robot.json5  # a Zenoh JSON5 file loaded first: credentials, TLS,
+  #                                   # access control (see configs/zenoh/). Relative to this file.
+  record: true        # embedded recorder: this robot's key space → <log_dir>/<robot>-<UTC>.mcap
+  log_dir: logs
+  queue_size: 10000   # recorder queue; what does not fit is dropped and counted (diagnostics)
+  # Zenoh multicast scouting is always off: peers and clients connect explicitly.
 
 sim:                  # `robotd sim`
   dt: 0.01            # s, control period (zero-order hold, exact unicycle integration)

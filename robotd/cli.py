@@ -293,12 +293,17 @@ def serve(
     cfg = load_config(config)
     if speed <= 0:
         raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    from robotd.telemetry.bus import BusError
+
     srv = Server(cfg, speed)
 
     def ready(s: Server) -> None:
         typer.echo(f"serving robotd/{cfg.robot_id}/mission/{{start,abort,status}}", err=True)
 
-    code = asyncio.run(srv.serve(ready))
+    try:
+        code = asyncio.run(srv.serve(ready))
+    except BusError as e:
+        raise fail(f"telemetry: {e}") from None
     raise typer.Exit(code)
 
 
@@ -559,7 +564,7 @@ def demo(
     real vicon_udp source and coroware_serial sink. Exit codes as `robotd run`."""
     import asyncio
 
-    from robotd_adapters.demo import run_demo, write_log
+    from robotd_adapters.demo import run_demo, write_serial_log
 
     cfg = load_config(config)
     if cfg.start is None:
@@ -568,11 +573,12 @@ def demo(
         raise fail(f"--baud: expected at least 300, got {baud}")
     progress = ProgressLine(not quiet)
     try:
-        loop, fw, sig = asyncio.run(run_demo(cfg, baud, on_progress=progress))
+        loop, fw, sig = asyncio.run(run_demo(cfg, baud, on_progress=progress, log_dir=out_dir))
     except ConfigError as e:
         raise fail(str(e)) from None
     summary = loop.summary()
-    summary["log"] = str(write_log(out_dir, cfg.robot_id, summary, fw))
+    summary["log"] = loop.log_path
+    summary["serial_log"] = str(write_serial_log(out_dir, cfg.robot_id, summary, fw))
     if as_json:
         typer.echo(json.dumps(summary))
     else:
@@ -581,7 +587,8 @@ def demo(
                    f"{summary['duration_s']:.2f} s; errors {summary['position_error_m'] * 100:.2f} cm, "
                    f"{summary['heading_error_deg']:.2f}°; {len(fw.received)} serial commands at {baud} baud; "
                    f"wheels {'stopped' if summary['stopped'] else 'NOT CONFIRMED STOPPED'}\n"
-                   f"  log: {summary['log']}{'  ' + str(d) if d else ''}")
+                   f"  log: {summary['log']} (MCAP; `robotd plot` it)\n  serial: {summary['serial_log']}"
+                   f"{'  ' + str(d) if d else ''}")
     code = sig if sig is not None else (0 if summary["arrived"] else 1)
     raise typer.Exit(code)
 

@@ -20,7 +20,7 @@ from robotd.loop import LoopParams
 from robotd.outliers import GateParams
 from robotd.schema import ConfigError, Node
 from robotd.shapes import Circle, Shape, Superellipse
-from robotd.telemetry.bus import BusSettings
+from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
 from robotd.world import Pose, World
 
 
@@ -181,7 +181,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
     og.done()
     tn = top.section("telemetry")
     endpoints = {}
-    for k, dflt in (("listen", ["tcp/127.0.0.1:0"]), ("connect", [])):
+    for k, dflt in (("listen", [DEFAULT_ENDPOINT]), ("connect", [])):
         v = tn.raw(k, dflt)
         if not isinstance(v, list) or not all(isinstance(e, str) and "/" in e for e in v):
             raise ConfigError(f"telemetry.{k}", f"expected a list of Zenoh endpoints (tcp/127.0.0.1:7447), got {v!r}")

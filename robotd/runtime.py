@@ -18,7 +18,7 @@ from robotd.config import Config
 from robotd.loop import ControlLoop, Progress
 from robotd.outliers import OutlierGate
 from robotd.schema import ConfigError
-from robotd.telemetry.bus import PREFIX, Bus, open_session
+from robotd.telemetry.bus import PREFIX, Bus, BusError, open_session
 from robotd.telemetry.recorder import Recorder
 from robotd.telemetry.stages import StageTelemetry
 
@@ -51,7 +51,11 @@ def attach_telemetry(loop: ControlLoop, cfg: Config) -> None:
     s = cfg.telemetry
     if not s.enabled:
         return
-    session = open_session(s)
+    try:
+        session = open_session(s)
+    except BusError as e:
+        raise ConfigError("telemetry.listen", f"{e}. Is another robotd or zenohd using it? Set telemetry.listen "
+                                              "(e.g. [tcp/127.0.0.1:7448]) or telemetry.enabled: false") from None
     bus = Bus(session, cfg.robot_id)
     rec = None
     if s.record:

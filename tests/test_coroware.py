@@ -164,6 +164,6 @@ def test_demo_cli_json_arrives(tmp_path):
                        capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert s["arrived"] and s["stopped"] and Path(s["log"]).exists()
-    lines = Path(s["log"]).read_text().splitlines()
+    assert s["arrived"] and s["stopped"] and Path(s["log"]).exists() and s["log"].endswith(".mcap")
+    lines = Path(s["serial_log"]).read_text().splitlines()
     assert json.loads(lines[-1])["serial"] == "stop"

@@ -147,8 +147,17 @@ def test_no_pose_at_all_is_a_fault_and_nothing_moves():
     assert "send" not in kinds(loop.sink)
 
 
+def free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def write_cfg(tmp_path, **top):
     data = yaml.safe_load(SIM.read_text())
+    data["telemetry"] = {"listen": [f"tcp/127.0.0.1:{free_port()}"], "log_dir": str(tmp_path / "logs")}
     for k, v in top.items():
         if isinstance(v, dict) and isinstance(data.get(k), dict):
             data[k].update(v)

@@ -10,9 +10,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-import zenoh
 
-from robotd.telemetry.bus import BusSettings, open_session
+from robotd.telemetry.bus import BusError, BusSettings, open_session
 from robotd.telemetry.logread import read_log
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -161,7 +160,7 @@ def test_authentication_and_access_control_on_the_mission_key_space(tmp_path, pr
     anon = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
                            f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
     assert anon.returncode == 1 and "cannot reach the Zenoh network" in anon.stderr
-    with pytest.raises(zenoh.ZError):
+    with pytest.raises(BusError):
         open_session(BusSettings(mode="client", listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
     # authenticated but not allowed on the mission key space
     viewer = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",

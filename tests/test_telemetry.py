@@ -20,7 +20,12 @@ SIM = ROOT / "configs" / "sim.yaml"
 
 def cfg_file(tmp_path, **telemetry):
     data = yaml.safe_load(SIM.read_text())
-    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), **telemetry}
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), "listen": [f"tcp/127.0.0.1:{port}"], **telemetry}
     p = tmp_path / "sim.yaml"
     p.write_text(yaml.safe_dump(data))
     return p
@@ -154,3 +159,16 @@ def test_plot_cli_writes_png(recorded_run, tmp_path):
     assert out.read_bytes()[:4] == b"\x89PNG"
     r = robotd("plot", str(tmp_path / "missing.mcap"))
     assert r.returncode == 2 and "log not found" in r.stderr
+
+
+def test_replay_pose_source_reruns_a_recorded_mission(recorded_run, tmp_path):
+    data = yaml.safe_load(SIM.read_text())
+    data["pose_source"] = {"type": "replay", "file": recorded_run["log"]}
+    data["telemetry"] = {"enabled": False}
+    p = tmp_path / "replay.yaml"
+    p.write_text(yaml.safe_dump(data))
+    r = robotd("run", str(p), "--speed", "10", "--json", "-q")
+    # the recorded poses drive the loop again: same goal reached, commands sent, wheels stopped
+    s = json.loads(r.stdout)
+    assert r.returncode == 0, r.stderr
+    assert s["arrived"] and s["stopped"] and s["pose"]["received"] > 100

@@ -18,13 +18,14 @@ from typing import Any
 import zenoh
 
 PREFIX = "robotd"
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # Zenoh's usual port, loopback only: the local CLI finds it
 
 
 @dataclass(frozen=True)
 class BusSettings:
     enabled: bool = True
     mode: str = "peer"  # peer | client | router
-    listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)  # daemons default to DEFAULT_ENDPOINT via the config
     connect: tuple[str, ...] = ()
     zenoh_config: str | None = None  # path to a Zenoh JSON5 config (auth, ACL, TLS)
     record: bool = True
@@ -45,8 +46,16 @@ def zenoh_config(s: BusSettings) -> zenoh.Config:
     return conf
 
 
+class BusError(RuntimeError):
+    pass
+
+
 def open_session(s: BusSettings) -> zenoh.Session:
-    return zenoh.open(zenoh_config(s))
+    try:
+        return zenoh.open(zenoh_config(s))
+    except zenoh.ZError as e:
+        where = ", ".join(s.listen) if s.listen else ", ".join(s.connect)
+        raise BusError(f"cannot open the Zenoh session ({s.mode}, {where}): {str(e).split(' at ')[0]}") from None
 
 
 def key(robot_id: str, stream: str) -> str:
