@@ -556,6 +556,8 @@ def demo(
     config: Annotated[Path, typer.Argument(help="Scenario (world, goal, start, gains).")] = Path("configs/sim.yaml"),
     baud: Annotated[int, typer.Option(help="Baud rate of the mock serial line.")] = 19200,
     out_dir: Annotated[Path, typer.Option(help="Where the log goes.")] = Path("logs"),
+    spikes: Annotated[bool, typer.Option(help="Mocap spikes as in the paper's Fig. 9: a start-up burst and "
+                                              "0.5 % of frames; the outlier gate must reject them.")] = True,
     as_json: JsonOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
 ) -> None:
@@ -573,7 +575,10 @@ def demo(
         raise fail(f"--baud: expected at least 300, got {baud}")
     progress = ProgressLine(not quiet)
     try:
-        loop, fw, sig = asyncio.run(run_demo(cfg, baud, on_progress=progress, log_dir=out_dir))
+        from robotd_adapters.vicon_emit import Faults
+
+        faults = Faults(spike_prob=0.005, startup_burst=10) if spikes else None
+        loop, fw, sig = asyncio.run(run_demo(cfg, baud, faults=faults, on_progress=progress, log_dir=out_dir))
     except ConfigError as e:
         raise fail(str(e)) from None
     summary = loop.summary()
@@ -585,7 +590,8 @@ def demo(
         d = summary["drive"] if "drive" in summary else {}
         typer.echo(f"{summary['reason']}{' — ' + summary['detail'] if 'detail' in summary else ''} after "
                    f"{summary['duration_s']:.2f} s; errors {summary['position_error_m'] * 100:.2f} cm, "
-                   f"{summary['heading_error_deg']:.2f}°; {len(fw.received)} serial commands at {baud} baud; "
+                   f"{summary['heading_error_deg']:.2f}°; {summary['pose'].get('rejected', 0)} mocap poses "
+                   f"rejected; {len(fw.received)} serial commands at {baud} baud; "
                    f"wheels {'stopped' if summary['stopped'] else 'NOT CONFIRMED STOPPED'}\n"
                    f"  log: {summary['log']} (MCAP; `robotd plot` it)\n  serial: {summary['serial_log']}"
                    f"{'  ' + str(d) if d else ''}")
