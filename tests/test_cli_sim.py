@@ -1,20 +1,15 @@
 """`robotd sim` and config validation, through the installed console script."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
+from helpers import robotd
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 
-
-def robotd(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=120)
 
 
 def test_sim_json_is_one_object_and_files_are_written(tmp_path):

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import free_port, robotd
 
 from robotd import config, runtime
 from robotd.adapters import PoseSample
@@ -147,13 +148,6 @@ def test_no_pose_at_all_is_a_fault_and_nothing_moves():
     assert "send" not in kinds(loop.sink)
 
 
-def free_port():
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 def write_cfg(tmp_path, **top):
     data = yaml.safe_load(SIM.read_text())
@@ -167,10 +161,6 @@ def write_cfg(tmp_path, **top):
     p.write_text(yaml.safe_dump(data))
     return p
 
-
-def robotd(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True,
-                          timeout=120, **kw)
 
 
 def recorded(path):

@@ -2,7 +2,6 @@
 
 import json
 import select
-import socket
 import subprocess
 import sys
 import time
@@ -10,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import free_port
 
 from robotd.telemetry.bus import BusError, BusSettings, open_session
 from robotd.telemetry.logread import read_log
@@ -17,11 +17,6 @@ from robotd.telemetry.logread import read_log
 ROOT = Path(__file__).resolve().parent.parent
 PY = [sys.executable, "-m", "robotd.cli"]
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_line(proc, needle: str, timeout: float = 30) -> str:

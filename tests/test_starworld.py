@@ -3,11 +3,10 @@
 import json
 import math
 import random
-import subprocess
-import sys
 from pathlib import Path
 
 import yaml
+from helpers import robotd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -75,9 +74,6 @@ def test_star_world_derivatives_match_finite_differences(seed):
         if checked == 4:
             break
 
-
-def robotd(*args):
-    return subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_check_passes_every_shipped_config():

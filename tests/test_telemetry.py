@@ -10,6 +10,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 import yaml
+from helpers import free_port, robotd
 from mcap.reader import make_reader
 
 from robotd.telemetry.logread import read_log
@@ -20,20 +21,11 @@ SIM = ROOT / "configs" / "sim.yaml"
 
 def cfg_file(tmp_path, **telemetry):
     data = yaml.safe_load(SIM.read_text())
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), "listen": [f"tcp/127.0.0.1:{port}"], **telemetry}
+    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), "listen": [f"tcp/127.0.0.1:{free_port()}"], **telemetry}
     p = tmp_path / "sim.yaml"
     p.write_text(yaml.safe_dump(data))
     return p
 
-
-def robotd(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True,
-                          timeout=180, **kw)
 
 
 @pytest.fixture(scope="module")
