@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--uvloop", action="store_true", help="use uvloop's event loop (pip install uvloop)")
+    ap.add_argument("--telemetry", action="store_true", help="publish on Zenoh and record MCAP, as `robotd run` does")
     args = ap.parse_args()
     cfg = config.load(ROOT / "configs" / "sim.yaml")
     cfg = replace(
@@ -34,6 +35,13 @@ def main() -> None:
         loop=replace(cfg.loop, rate_hz=args.rate, mission_timeout_s=args.seconds),
     )
     loop = runtime.build(cfg, 1.0)
+    tmp = None
+    if args.telemetry:
+        import tempfile
+
+        tmp = tempfile.TemporaryDirectory()
+        cfg = replace(cfg, telemetry=replace(cfg.telemetry, log_dir=tmp.name, listen=("tcp/127.0.0.1:0",)))
+        runtime.attach_telemetry(loop, cfg)
     r0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     if args.uvloop:
         import uvloop
@@ -42,11 +50,15 @@ def main() -> None:
     else:
         asyncio.run(runtime.run_loop(loop))
     r1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
+    if tmp is not None:
+        runtime.detach_telemetry(loop)
+        tmp.cleanup()
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     s = loop.summary()["loop"]
     s["cpu_percent_of_one_core"] = 100.0 * cpu / (w1 - w0)
     s["overrun_fraction"] = s["overruns"] / max(s["ticks"], 1)
     s["event_loop"] = "uvloop" if args.uvloop else "asyncio"
+    s["telemetry"] = bool(args.telemetry)
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()}, indent=1))
 
 

@@ -9,6 +9,7 @@ sink's ``stop()`` is awaited before :meth:`ControlLoop.run` returns.
 from __future__ import annotations
 
 import asyncio
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -205,6 +206,10 @@ class ControlLoop:
         period = 1.0 / self.p.rate_hz
         await self.sink.open()
         await self.source.open()
+        # Everything built so far lives for the whole mission: move it out of the cyclic
+        # collector's generations so its collections stay short during the run.
+        gc.collect()
+        gc.freeze()
         consumer = asyncio.ensure_future(self._consume())
         t0 = clock.now()
         sched = TickSchedule(t0, period)
