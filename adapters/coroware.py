@@ -94,7 +94,6 @@ class CorowareSerialSink:
         self.faults: list[tuple[float, str]] = []
         self.reconnects = 0
         self.ready = False
-        self.sent_at: list[tuple[float, float]] = []  # (perf time the command was written, its age source)
         self.firmware = ""
         self.last_write = 0.0
         self._newest_t = 0.0

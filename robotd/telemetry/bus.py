@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import struct
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
@@ -31,7 +31,6 @@ class BusSettings:
     record: bool = True
     log_dir: str = "logs"
     queue_size: int = 10000
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def zenoh_config(s: BusSettings) -> zenoh.Config:
