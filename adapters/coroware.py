@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import serial
 
-from robotd.adapters import AdapterContext
-from robotd.schema import ConfigError, Node
+from robotd.config.schema import ConfigError, Node
+from robotd.runtime.adapters import AdapterContext
 
 PROMPT = b"\r\n>"
 

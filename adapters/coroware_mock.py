@@ -4,7 +4,7 @@
 Observable behaviour of the board: a banner at start and on ``reset``, replies
 followed by the ``\\r\\n>`` prompt, ``ACK``/``NAK``, and reply delays that follow the
 baud rate (10 bits per character, both directions). Behind it a simulated robot:
-the commanded wheel velocities drive :class:`robotd_adapters.sim.SimRobot`.
+the commanded wheel velocities drive :class:`robotd.plant.robot.SimRobot`.
 
 Fault injection (``faults``): ``nak``, ``slow`` (extra delay), ``silent`` (no reply),
 ``garbage``, ``reset`` (banner instead of a reply), ``vanish`` (the pty closes) —
@@ -19,8 +19,8 @@ import time
 import tty
 from collections import deque
 
+from robotd.plant.robot import SimRobot
 from robotd_adapters.coroware import Kinematics
-from robotd_adapters.sim import SimRobot
 
 BANNER = "Serializer mock firmware 2.0\r\nRobotics Connection\r\n"
 VERSION = "Serializer 2.0 (robotd mock)"

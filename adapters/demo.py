@@ -11,13 +11,13 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
-from robotd import runtime
-from robotd.clock import ScaledClock
 from robotd.config import Config
-from robotd.loop import ControlLoop, Progress
-from robotd.schema import ConfigError
+from robotd.config.schema import ConfigError
+from robotd.plant.robot import SimRobot
+from robotd.runtime import assemble as runtime
+from robotd.runtime.clock import ScaledClock
+from robotd.runtime.loop import ControlLoop, Progress
 from robotd_adapters.coroware_mock import MockFirmware
-from robotd_adapters.sim import SimRobot
 from robotd_adapters.vicon_emit import Faults, ViconEmitter
 
 
@@ -32,7 +32,7 @@ async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
     drive = {k: v for k, v in cfg.drive.items() if k != "type"} if cfg.drive.get("type") == "coroware_serial" else {}
     cfg = replace(cfg, drive={**drive, "type": "coroware_serial", "port": "(mock)", "baud": baud},
                   pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": cfg.robot_id})
-    from robotd.schema import Node
+    from robotd.config.schema import Node
     from robotd_adapters.coroware import kinematics
 
     kin = kinematics(Node({k: v for k, v in cfg.drive.items() if k not in ("type", "port", "baud")}, "drive"))

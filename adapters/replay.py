@@ -12,9 +12,9 @@ import math
 from collections.abc import AsyncIterator
 from pathlib import Path
 
-from robotd.adapters import AdapterContext, PoseSample
-from robotd.clock import Clock
-from robotd.schema import ConfigError, Node
+from robotd.config.schema import ConfigError, Node
+from robotd.runtime.adapters import AdapterContext, PoseSample
+from robotd.runtime.clock import Clock
 from robotd.telemetry.logread import read_log
 
 

@@ -2,8 +2,8 @@
 simulated robot (unicycle plus what a real base does: actuator lag, wheel slip on
 turns, pose noise and latency — all off by default).
 
-The robot is advanced lazily to the clock's current time whenever either adapter
-touches it, so both see one consistent world at any ``--speed``.
+The robot itself (:class:`robotd.plant.robot.SimRobot`) is advanced lazily to the clock's current
+time whenever either adapter touches it, so both see one consistent world at any ``--speed``.
 """
 
 from __future__ import annotations
@@ -13,56 +13,11 @@ import json
 import math
 import random
 from collections.abc import AsyncIterator
-from dataclasses import dataclass
 
-from robotd.adapters import AdapterContext, PoseSample
-from robotd.clock import Clock
-from robotd.schema import ConfigError, Node
-from robotd.sim import unicycle_step
-
-SUBSTEP = 0.001  # s of simulated time per integration step
-
-
-@dataclass
-class BaseModel:
-    lag_s: float = 0.0  # first-order actuator time constant
-    slip: float = 0.0  # fraction of commanded turn rate lost to skid (0..1)
-
-
-class SimRobot:
-    """Ground truth. Commands go in through :meth:`command`, poses come out of :meth:`pose`."""
-
-    def __init__(self, clock: Clock, x: float, y: float, theta: float, model: BaseModel | None = None):
-        self.clock = clock
-        self.x, self.y, self.theta = x, y, theta
-        self.model = model or BaseModel()
-        self.cmd = (0.0, 0.0)
-        self.actual = (0.0, 0.0)
-        self.t = clock.now()
-
-    def advance(self) -> None:
-        now = self.clock.now()
-        m = self.model
-        while self.t < now:
-            dt = min(SUBSTEP, now - self.t)
-            v, w = self.actual
-            if m.lag_s > 0:
-                k = 1.0 - math.exp(-dt / m.lag_s)
-                v += k * (self.cmd[0] - v)
-                w += k * (self.cmd[1] - w)
-            else:
-                v, w = self.cmd
-            self.actual = (v, w)
-            self.x, self.y, self.theta = unicycle_step(self.x, self.y, self.theta, v, w * (1.0 - m.slip), dt)
-            self.t += dt
-
-    def command(self, v: float, w: float) -> None:
-        self.advance()
-        self.cmd = (v, w)
-
-    def pose(self) -> tuple[float, float, float]:
-        self.advance()
-        return self.x, self.y, self.theta
+from robotd.config.schema import ConfigError, Node
+from robotd.plant.robot import BaseModel, SimRobot
+from robotd.runtime.adapters import AdapterContext, PoseSample
+from robotd.runtime.clock import Clock
 
 
 def shared_robot(ctx: AdapterContext) -> SimRobot:
@@ -167,3 +122,5 @@ def create_sink(opts: Node, ctx: AdapterContext) -> MockDrive:
     if record is not None and not isinstance(record, str):
         raise ConfigError("drive.record", f"expected a file path, got {record!r}")
     return MockDrive(robot, ctx.clock, record)
+
+__all__ = ["BaseModel", "SimRobot", "SimPoseSource", "MockDrive", "create_source", "create_sink", "shared_robot"]

@@ -12,7 +12,7 @@ import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from robotd.clock import Clock
+from robotd.runtime.clock import Clock
 from robotd_adapters.vicon_udp import ViconObject, build_datagram
 
 

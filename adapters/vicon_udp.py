@@ -23,9 +23,9 @@ import struct
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 
-from robotd.adapters import AdapterContext, PoseSample
-from robotd.clock import Clock
-from robotd.schema import ConfigError, Node
+from robotd.config.schema import ConfigError, Node
+from robotd.runtime.adapters import AdapterContext, PoseSample
+from robotd.runtime.clock import Clock
 
 HEADER = struct.Struct("<IB")
 ITEM_HEADER = struct.Struct("<BH")

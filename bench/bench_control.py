@@ -15,11 +15,11 @@ import statistics
 import time
 from pathlib import Path
 
-from robotd import config
-from robotd.controller import Controller, ControllerParams
-from robotd.field import ReferenceField
-from robotd.world import Circle, Pose, World
-from robotd.worldgen import random_free_pose, random_sphere_world
+from robotd.config import loader as config
+from robotd.control.controller import Controller, ControllerParams
+from robotd.control.field import ReferenceField
+from robotd.control.world import Circle, Pose, World
+from robotd.offline.worldgen import random_free_pose, random_sphere_world
 
 
 class NaiveJacobianField(ReferenceField):

@@ -16,7 +16,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from robotd import config, runtime
+from robotd.config import loader as config
+from robotd.runtime import assemble as runtime
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -13,7 +13,7 @@ import asyncio
 import statistics
 from pathlib import Path
 
-from robotd import config
+from robotd.config import loader as config
 from robotd_adapters.demo import run_demo
 
 ROOT = Path(__file__).resolve().parent.parent

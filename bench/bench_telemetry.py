@@ -13,8 +13,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from robotd import config, runtime
-from robotd.replay import recompute
+from robotd.config import loader as config
+from robotd.offline.replay import recompute
+from robotd.runtime import assemble as runtime
 from robotd.telemetry.bus import Bus, BusSettings, open_session
 from robotd.telemetry.logread import read_log
 from robotd.telemetry.recorder import Recorder

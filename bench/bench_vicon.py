@@ -12,7 +12,7 @@ import socket
 import statistics
 import time
 
-from robotd.clock import ScaledClock
+from robotd.runtime.clock import ScaledClock
 from robotd_adapters.vicon_udp import MocapTransform, ViconObject, ViconUdpSource, build_datagram, parse_datagram
 
 

@@ -5,8 +5,8 @@ import math
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from robotd.clock import TickSchedule
-from robotd.limits import Limits
+from robotd.control.limits import Limits
+from robotd.runtime.clock import TickSchedule
 
 
 def test_deadlines_do_not_drift_under_jitter():

@@ -16,7 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from robotd import config
-from robotd.mission import State
+from robotd.runtime.mission import State
 from robotd_adapters.coroware import CorowareSerialSink, Kinematics
 from robotd_adapters.demo import run_demo
 

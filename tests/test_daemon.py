@@ -15,9 +15,10 @@ import pytest
 import yaml
 from helpers import free_port, robotd
 
-from robotd import config, runtime
-from robotd.adapters import PoseSample
-from robotd.mission import State
+from robotd import config
+from robotd.runtime import assemble as runtime
+from robotd.runtime.adapters import PoseSample
+from robotd.runtime.mission import State
 
 ROOT = Path(__file__).resolve().parent.parent
 SIM = ROOT / "configs" / "sim.yaml"

@@ -7,8 +7,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robotd.field import ReferenceField
-from robotd.worldgen import random_free_pose, random_sphere_world
+from robotd.control.field import ReferenceField
+from robotd.offline.worldgen import random_free_pose, random_sphere_world
 
 H = 1e-6
 REL = 1e-6

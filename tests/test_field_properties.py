@@ -5,9 +5,9 @@ import random
 
 import pytest
 
-from robotd.field import ReferenceField
-from robotd.world import Circle, Pose, World
-from robotd.worldgen import random_free_pose, random_sphere_world
+from robotd.control.field import ReferenceField
+from robotd.control.world import Circle, Pose, World
+from robotd.offline.worldgen import random_free_pose, random_sphere_world
 
 
 def s1_field(goal=Pose(0, 0, 0)):

@@ -3,10 +3,10 @@
 import math
 import random
 
-from robotd.controller import Controller, ControllerParams
-from robotd.field import ReferenceField
-from robotd.sim import simulate
-from robotd.worldgen import random_free_pose, random_sphere_world
+from robotd.control.controller import Controller, ControllerParams
+from robotd.control.field import ReferenceField
+from robotd.offline.sim import simulate
+from robotd.offline.worldgen import random_free_pose, random_sphere_world
 
 RUNS = 300
 

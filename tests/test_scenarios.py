@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from robotd import config
-from robotd.controller import ReverseGuard
-from robotd.sim import simulate
-from robotd.world import Pose
+from robotd.control.controller import ReverseGuard
+from robotd.control.world import Pose
+from robotd.offline.sim import simulate
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robotd import config
-from robotd.check import run_check
-from robotd.controller import Controller, ControllerParams
-from robotd.field import ReferenceField
-from robotd.sim import simulate
-from robotd.worldgen import random_free_pose, random_star_world
+from robotd.control.controller import Controller, ControllerParams
+from robotd.control.field import ReferenceField
+from robotd.offline.check import run_check
+from robotd.offline.sim import simulate
+from robotd.offline.worldgen import random_free_pose, random_star_world
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -152,7 +152,7 @@ def test_field_figure_is_written(tmp_path):
 def test_field_figure_contents():
     import matplotlib.collections as mc
 
-    from robotd import plotting
+    from robotd.offline import plotting
 
     cfg = config.load(ROOT / "configs" / "lab-s3.yaml")
     fig = plotting.field_figure(cfg.world, cfg.reference_field(), cfg.goal, 30)

@@ -129,8 +129,8 @@ def test_sigterm_writes_summary_and_index(tmp_path):
 
 
 def test_plot_has_the_expected_axes_and_series(recorded_run):
-    from robotd import plotting
-    from robotd.replay import config_from_log
+    from robotd.offline import plotting
+    from robotd.offline.replay import config_from_log
 
     log = read_log(recorded_run["log"])
     fig = plotting.log_figure(log, config_from_log(log), "sim1")

@@ -12,11 +12,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robotd import config, runtime
-from robotd.adapters import PoseSample
-from robotd.clock import ScaledClock
-from robotd.outliers import GateParams, OutlierGate
-from robotd.sim import simulate
+from robotd import config
+from robotd.offline.sim import simulate
+from robotd.runtime import assemble as runtime
+from robotd.runtime.adapters import PoseSample
+from robotd.runtime.clock import ScaledClock
+from robotd.runtime.outliers import GateParams, OutlierGate
 from robotd_adapters.vicon_emit import Faults, ViconEmitter
 from robotd_adapters.vicon_udp import (
     MocapTransform,

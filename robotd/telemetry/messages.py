@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from robotd.world import Pose, World
+from robotd.control.world import Pose, World
 
 FRAME = "world"
 

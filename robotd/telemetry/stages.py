@@ -11,10 +11,10 @@ import json
 import math
 from collections.abc import Callable
 
-from robotd.adapters import PoseSample
-from robotd.controller import Command
+from robotd.control.controller import Command
+from robotd.control.world import Pose, World
+from robotd.runtime.adapters import PoseSample
 from robotd.telemetry import messages
-from robotd.world import Pose, World
 
 Emit = Callable[[str, dict, float], None]
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 import random
 
-from robotd.shapes import Circle, Superellipse, inside, shapes_overlap
-from robotd.world import Pose, World
+from robotd.control.shapes import Circle, Superellipse, inside, shapes_overlap
+from robotd.control.world import Pose, World
 
 
 def random_sphere_world(

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotd.navigation import Potential
+from robotd.control.navigation import Potential
 
 
 @dataclass(frozen=True, slots=True)

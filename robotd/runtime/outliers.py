@@ -17,8 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from robotd.adapters import PoseSample
-from robotd.angles import wrap
+from robotd.control.angles import wrap
+from robotd.runtime.adapters import PoseSample
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Star worlds (spec §3): superellipse room and obstacles mapped onto a sphere world
 by the Rimon–Koditschek translated scaling map h; φ̃ = φ ∘ h with exact derivatives
-(second-order jets, robotd/jet.py).
+(second-order jets, robotd/control/jet.py).
 
 λ (the σ_i switch) must suit the world's scale: β_i of a small, high-exponent
 obstacle spans many decades across the room, and too small a λ lets σ_i stay near 1
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import math
 
-from robotd.jet import Jet, compose
-from robotd.navigation import Derivs, Disk, SphereWorldPotential
-from robotd.shapes import Circle, Superellipse
+from robotd.control.jet import Jet, compose
+from robotd.control.navigation import Derivs, Disk, SphereWorldPotential
+from robotd.control.shapes import Circle, Superellipse
 
 
 class StarWorldPotential:

@@ -13,9 +13,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from robotd.angles import wrap  # noqa: E402
-from robotd.field import ReferenceField, on_grid  # noqa: E402
-from robotd.world import Pose, World  # noqa: E402
+from robotd.control.angles import wrap  # noqa: E402
+from robotd.control.field import ReferenceField, on_grid  # noqa: E402
+from robotd.control.world import Pose, World  # noqa: E402
 
 
 def world_size(world: World) -> float:

@@ -1,6 +1,7 @@
 """The fixed-rate control loop and its safety layer.
 
-Per tick: take the latest pose → safety checks → controller → limits → sink.
+Per tick: take the latest pose → safety monitors (``robotd.runtime.monitors``) → controller →
+limits → sink.
 The compute part is synchronous and does no I/O; the sink is awaited after it.
 Whatever ends the loop — arrival, timeout, a fault in any stage, a signal — the
 sink's ``stop()`` is awaited before :meth:`ControlLoop.run` returns.
@@ -15,15 +16,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from robotd.adapters import DriveSink, PoseSample, PoseSource
-from robotd.angles import wrap
-from robotd.clock import Clock, TickSchedule
-from robotd.controller import Controller
-from robotd.limits import Limits
-from robotd.mission import Mission, State
-from robotd.outliers import OutlierGate
+from robotd.control.angles import wrap
+from robotd.control.controller import Controller
+from robotd.control.limits import Limits
+from robotd.control.world import Pose, World
+from robotd.runtime.adapters import DriveSink, PoseSample, PoseSource
+from robotd.runtime.clock import Clock, TickSchedule
+from robotd.runtime.mission import Mission, State
+from robotd.runtime.monitors import FreeSpace, Monitor, Tick, default_monitors
+from robotd.runtime.outliers import OutlierGate
 from robotd.telemetry.stages import StageTelemetry
-from robotd.world import Pose, World
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,7 @@ class ControlLoop:
         on_progress: Callable[[Progress], None] | None = None,
         gate: OutlierGate | None = None,
         telemetry: StageTelemetry | None = None,
+        monitors: list[Monitor] | None = None,
     ):
         self.world, self.goal, self.controller, self.limits = world, goal, controller, limits
         self.source, self.sink, self.clock, self.p = source, sink, clock, params
@@ -109,7 +112,6 @@ class ControlLoop:
         self.stats = LoopStats()
         self.latest: PoseSample | None = None
         self.last_used: PoseSample | None = None
-        self.min_clearance = math.inf
         self.stopped = False  # the sink confirmed a stop after the last command
         self.stop_confirmed_at_end = False
         self.events: list[tuple[float, str]] = []
@@ -118,7 +120,13 @@ class ControlLoop:
         self._source_error: BaseException | None = None
         self._prev = (0.0, 0.0)
         self._sigma = 1
-        self._stale = False
+        # the per-tick safety checks, in order; the first verdict wins
+        self.monitors: list[Monitor] = default_monitors(params, world) if monitors is None else list(monitors)
+
+    @property
+    def min_clearance(self) -> float:
+        """Smallest clearance seen over the mission (from the free-space monitor)."""
+        return min((m.min_clearance for m in self.monitors if isinstance(m, FreeSpace)), default=math.inf)
 
     # --- control from outside ----------------------------------------------------
     def request_stop(self, reason: str = "aborted", detail: str = "") -> None:
@@ -166,32 +174,22 @@ class ControlLoop:
             e = self._source_error
             m.finish(State.FAULTED, "fault", f"pose source: {type(e).__name__}: {e}")
             return None
-        if t_mission > self.p.mission_timeout_s:
-            m.finish(State.ABORTED, "timeout", f"mission timeout {self.p.mission_timeout_s:g} s")
-            return None
         pose = self.latest
-        if pose is None:
-            if t_mission > self.p.startup_timeout_s:
-                m.finish(State.FAULTED, "fault", f"no pose within {self.p.startup_timeout_s:g} s of start")
+        tick = Tick(now, t_mission, pose, self._prev)
+        if pose is not None:
+            self.stats.pose_age.append(now - pose.t)
+        verdict = None
+        for mon in self.monitors:
+            verdict = mon.check(tick)
+            if verdict is not None:
+                break
+        for what in tick.events:
+            self._event(now, what)
+        if verdict is not None:
+            if verdict.state is not None:
+                m.finish(verdict.state, verdict.reason, verdict.detail)
             return None
-        age = now - pose.t
-        self.stats.pose_age.append(age)
-        if age > self.p.pose_timeout_s:
-            if not self.p.resume_after_stale:
-                m.finish(State.ABORTED, "aborted", f"stale pose ({age * 1000:.0f} ms old); resume_after_stale is off")
-            elif not self._stale:
-                self._stale = True
-                self._event(now, f"stale pose ({age * 1000:.0f} ms old): wheels stopped, waiting for poses")
-            return None
-        if self._stale:
-            self._stale = False
-            self._event(now, "pose stream resumed: mission continues")
         self.last_used = pose
-        clear = self.world.clearance(pose.x, pose.y)
-        self.min_clearance = min(self.min_clearance, clear)
-        if clear <= 0.0:
-            m.finish(State.FAULTED, "fault", f"pose ({pose.x:.3f}, {pose.y:.3f}) is outside free space")
-            return None
         cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
         self._sigma = cmd.sigma
         if cmd.arrived:

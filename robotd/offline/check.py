@@ -15,8 +15,8 @@ import time
 from dataclasses import dataclass
 
 from robotd.config import Config
-from robotd.navigation import Potential
-from robotd.world import World
+from robotd.control.navigation import Potential
+from robotd.control.world import World
 
 KAPPA_MAX = 20.0
 
@@ -144,7 +144,7 @@ def run_check(cfg: Config) -> dict:
                         + (f"; try field.lambda: {lam:g}" if lam else "; no λ up to 1e15 helps"))
         if lam:
             suggestions["field.lambda"] = lam
-    from robotd.starworld import rises_to_boundaries
+    from robotd.control.starworld import rises_to_boundaries
 
     rises, where_falls = rises_to_boundaries(pot, world.near_boundary(), world.in_free_space)
     if not rises:

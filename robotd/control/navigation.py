@@ -2,7 +2,7 @@
 
 Everything here works on plain floats: for a 2-D problem, scalar arithmetic beats
 numpy's per-call overhead by an order of magnitude, and the control loop calls
-this once per tick. Arrays of points go through :func:`robotd.field.on_grid`.
+this once per tick. Arrays of points go through :func:`robotd.control.field.on_grid`.
 
 A potential exposes ``value(x, y)`` (cheap, valid on and beyond the boundaries,
 for plotting) and ``derivs(x, y)`` returning ``(φ, φx, φy, φxx, φxy, φyy)``.
@@ -36,7 +36,7 @@ class SphereWorldPotential:
     """φ = γ / (γ^κ + Π β_i)^{1/κ} on a disk room with disk obstacles.
 
     The disks are the configuration-space ones (already inflated by the robot
-    radius); :class:`robotd.world.World` builds them.
+    radius); :class:`robotd.control.world.World` builds them.
     """
 
     __slots__ = ("room", "obstacles", "goal", "kappa", "_obs")

@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from robotd.angles import wrap
-from robotd.field import FieldSample, ReferenceField, switch
+from robotd.control.angles import wrap
+from robotd.control.field import FieldSample, ReferenceField, switch
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import yaml
 
-from robotd import adapters
-from robotd.adapters import AdapterContext
-from robotd.clock import ScaledClock
 from robotd.config import Config
-from robotd.loop import ControlLoop, Progress
-from robotd.outliers import OutlierGate
-from robotd.schema import ConfigError
+from robotd.config.schema import ConfigError
+from robotd.runtime import adapters
+from robotd.runtime.adapters import AdapterContext
+from robotd.runtime.clock import ScaledClock
+from robotd.runtime.loop import ControlLoop, Progress
+from robotd.runtime.outliers import OutlierGate
 from robotd.telemetry.bus import PREFIX, Bus, BusError, open_session
 from robotd.telemetry.recorder import Recorder
 from robotd.telemetry.stages import StageTelemetry

@@ -21,14 +21,14 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from robotd import config as config_mod
-from robotd import runtime
 from robotd.config import Config
-from robotd.schema import ConfigError
+from robotd.config import loader as config_mod
+from robotd.config.schema import ConfigError
+from robotd.control.world import Pose
+from robotd.runtime import assemble as runtime
 from robotd.telemetry.bus import PREFIX, Bus, open_session
 from robotd.telemetry.recorder import Recorder
 from robotd.telemetry.stages import StageTelemetry
-from robotd.world import Pose
 
 
 class Server:

@@ -1,26 +1,16 @@
-"""Deterministic kinematic unicycle and the closed-loop simulation behind `robotd sim`."""
+"""The closed-loop simulation behind `robotd sim` (the plant models live in ``robotd.plant``)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
-from robotd.adapters import PoseSample
-from robotd.angles import wrap
-from robotd.controller import Controller
+from robotd.control.angles import wrap
+from robotd.control.controller import Controller
+from robotd.control.world import Pose, World
+from robotd.plant.unicycle import unicycle_step
+from robotd.runtime.adapters import PoseSample
 from robotd.telemetry.stages import StageTelemetry
-from robotd.world import Pose, World
-
-
-def unicycle_step(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
-    """Exact integral of ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω over dt with (v, ω) held."""
-    if abs(w) < 1e-9:
-        # second-order expansion avoids the 0/0 of the arc formula
-        c, s = math.cos(th + 0.5 * w * dt), math.sin(th + 0.5 * w * dt)
-        return (x + v * dt * c, y + v * dt * s, wrap(th + w * dt))
-    th2 = th + w * dt
-    r = v / w
-    return (x + r * (math.sin(th2) - math.sin(th)), y - r * (math.cos(th2) - math.cos(th)), wrap(th2))
 
 
 @dataclass

@@ -13,15 +13,15 @@ from typing import Any
 
 import yaml
 
-from robotd.controller import Controller, ControllerParams
-from robotd.field import ReferenceField
-from robotd.limits import Limits
-from robotd.loop import LoopParams
-from robotd.outliers import GateParams
-from robotd.schema import ConfigError, Node
-from robotd.shapes import Circle, Shape, Superellipse
+from robotd.config.schema import ConfigError, Node
+from robotd.control.controller import Controller, ControllerParams
+from robotd.control.field import ReferenceField
+from robotd.control.limits import Limits
+from robotd.control.shapes import Circle, Shape, Superellipse
+from robotd.control.world import Pose, World
+from robotd.runtime.loop import LoopParams
+from robotd.runtime.outliers import GateParams
 from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
-from robotd.world import Pose, World
 
 
 @dataclass(frozen=True)

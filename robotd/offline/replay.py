@@ -14,10 +14,10 @@ import time
 
 import yaml
 
-from robotd import config as config_mod
 from robotd.config import Config
+from robotd.config import loader as config_mod
+from robotd.control.world import Pose
 from robotd.telemetry.logread import Log
-from robotd.world import Pose
 
 
 def config_from_log(log: Log) -> Config:

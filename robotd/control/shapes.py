@@ -14,7 +14,7 @@ from functools import cached_property
 
 import numpy as np
 
-from robotd.jet import Jet
+from robotd.control.jet import Jet
 
 
 @dataclass(frozen=True, slots=True)

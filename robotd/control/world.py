@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from robotd.navigation import Disk, Potential, SphereWorldPotential
-from robotd.shapes import Circle, Shape, Superellipse, inside, shapes_overlap
+from robotd.control.navigation import Disk, Potential, SphereWorldPotential
+from robotd.control.shapes import Circle, Shape, Superellipse, inside, shapes_overlap
 
 __all__ = ["Circle", "Pose", "Superellipse", "World"]
 
@@ -69,7 +69,7 @@ class World:
             return SphereWorldPotential(
                 Disk(room.x, room.y, room.r), [Disk(o.x, o.y, o.r) for o in obs], (goal.x, goal.y), kappa
             )
-        from robotd.starworld import StarWorldPotential
+        from robotd.control.starworld import StarWorldPotential
 
         return StarWorldPotential(room, list(obs), (goal.x, goal.y), kappa, lam=lam, rho0=rho0)
 
@@ -96,14 +96,14 @@ class World:
         """A λ that keeps h orientation-preserving on the free space (None: none of 10…1e15 does)."""
         if self.is_sphere_world:
             return 10.0
-        from robotd.starworld import choose_lambda
+        from robotd.control.starworld import choose_lambda
 
         return choose_lambda(lambda lam: self.potential(goal, kappa, lam, rho0), self.free_grid(30),
                              self.near_boundary(), self.in_free_space)
 
     def near_boundary(self) -> list[tuple[float, float, float, float]]:
         """C-space boundary samples 2 % of the room's size inside the free space (see starworld)."""
-        from robotd.starworld import near_boundary_points
+        from robotd.control.starworld import near_boundary_points
 
         x0, x1, y0, y1 = self.bbox()
         return near_boundary_points(self.c_room, self.c_obstacles, 0.02 * max(x1 - x0, y1 - y0) / 2)

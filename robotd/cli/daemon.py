@@ -1,0 +1,101 @@
+"""The daemon: `run` (one mission) and `serve` (missions over Zenoh)."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+
+from robotd import config as config_mod
+from robotd.cli.common import (
+    ConfigArg,
+    JsonOpt,
+    ProgressLine,
+    app,
+    fail,
+    load_config,
+    parse_goal,
+)
+from robotd.config.schema import ConfigError
+
+
+@app.command()
+def serve(
+    config: ConfigArg,
+    speed: Annotated[float, typer.Option(help="Clock speed for missions (simulated adapters only).")] = 1.0,
+) -> None:
+    """Wait for missions over Zenoh (queryables robotd/<id>/mission/start|abort|status).
+
+    Publishes a 1 Hz status heartbeat and, while a mission runs, every stage of the loop;
+    records its own key space to MCAP unless telemetry.record is false. Ctrl-C or SIGTERM
+    stops any running mission (wheels stopped) and exits 130/143.
+    """
+    import asyncio
+
+    from robotd.runtime.serve import Server
+
+    cfg = load_config(config)
+    if speed <= 0:
+        raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    from robotd.telemetry.bus import BusError
+
+    srv = Server(cfg, speed)
+
+    def ready(s: Server) -> None:
+        typer.echo(f"serving robotd/{cfg.robot_id}/mission/{{start,abort,status}}", err=True)
+
+    try:
+        code = asyncio.run(srv.serve(ready))
+    except BusError as e:
+        raise fail(f"telemetry: {e}") from None
+    raise typer.Exit(code)
+
+
+
+
+@app.command()
+def run(
+    config: ConfigArg,
+    goal: Annotated[str | None, typer.Option(help="Override the goal pose: X,Y,THETA_DEG (world frame).")] = None,
+    speed: Annotated[float, typer.Option(help="Run the clock N× faster (only with simulated adapters).")] = 1.0,
+    as_json: JsonOpt = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+) -> None:
+    """Run one mission with the configured pose source and drive, then exit.
+
+    The wheels are stopped — and the stop confirmed — on arrival, timeout, stale pose,
+    pose outside free space, any adapter or controller fault, SIGINT and SIGTERM.
+    Exit 0 arrived, 1 not arrived, 2 bad config or usage, 130/143 after SIGINT/SIGTERM.
+    """
+    from robotd.control.world import Pose
+    from robotd.runtime import assemble as runtime
+
+    cfg = load_config(config)
+    if speed <= 0:
+        raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    if goal is not None:
+        try:
+            cfg = config_mod.with_goal(cfg, Pose.from_deg(*parse_goal(goal)))
+        except ConfigError as e:
+            raise fail(str(e)) from None
+    try:
+        summary, code = runtime.run_mission(cfg, speed, ProgressLine(not quiet))
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        fp = summary["final_pose"]
+        lp = summary["loop"]
+        pose = f"({fp['x']:.4f}, {fp['y']:.4f}, {fp['theta_deg']:.2f}°)" if fp else "none received"
+        typer.echo(
+            f"{summary['reason']}{' — ' + summary['detail'] if 'detail' in summary else ''} after "
+            f"{summary['duration_s']:.2f} s\n"
+            f"  final pose     {pose}\n"
+            f"  loop           {lp['rate_hz']:.1f} Hz, {lp['ticks']} ticks, lateness p50/p99/max "
+            f"{lp['lateness_p50_ms']:.3f}/{lp['lateness_p99_ms']:.3f}/{lp['lateness_max_ms']:.3f} ms, "
+            f"{lp['overruns']} overruns\n"
+            f"  wheels         {'stopped (confirmed)' if summary['stopped'] else 'STOP NOT CONFIRMED'}"
+        )
+    raise typer.Exit(code)

@@ -1,0 +1,1 @@
+"""Tools that run without a robot: simulation, world checks, replay, plots, world generation."""

@@ -1,0 +1,93 @@
+"""The two hardware-facing interfaces and their plugin registry.
+
+Like python-can's backends: an adapter is a small class behind a Protocol,
+registered as an entry point, so a lab can ship its own without touching core:
+
+    [project.entry-points."robotd.pose_sources"]
+    my_mocap = "my_pkg.mocap:create"
+
+A factory is called as ``create(options, ctx)`` with ``options`` the config
+section (a :class:`robotd.schema.Node` — read fields from it, then call
+``options.done()`` so typos are refused) and ``ctx`` an :class:`AdapterContext`.
+Adapters never compute control; the controller never touches an adapter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any, Protocol, runtime_checkable
+
+from robotd.config.schema import ConfigError, Node
+from robotd.control.world import Pose
+from robotd.runtime.clock import Clock
+
+__all__ = ["POSE_SOURCES", "DRIVE_SINKS", "PoseSample", "PoseSource", "DriveSink", "AdapterContext",
+           "installed", "create"]
+
+POSE_SOURCES = "robotd.pose_sources"
+DRIVE_SINKS = "robotd.drive_sinks"
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSample:
+    """A pose measurement. ``t`` is when it was measured, on the daemon's clock."""
+
+    t: float
+    x: float
+    y: float
+    theta: float
+
+
+@runtime_checkable
+class PoseSource(Protocol):
+    simulated: bool
+
+    async def open(self) -> None: ...
+
+    def poses(self) -> AsyncIterator[PoseSample]: ...
+
+    async def close(self) -> None: ...
+
+
+@runtime_checkable
+class DriveSink(Protocol):
+    simulated: bool
+
+    async def open(self) -> None: ...
+
+    async def send(self, v: float, omega: float) -> None:
+        """Command (v [m/s], ω [rad/s]). May return before the wheels have it."""
+
+    async def stop(self) -> None:
+        """Stop the wheels; returns only once the stop is confirmed (raises if it cannot be)."""
+
+    async def close(self) -> None: ...
+
+
+@dataclass
+class AdapterContext:
+    clock: Clock
+    start: Pose | None
+    seed: int
+    loop_rate_hz: float
+    shared: dict[str, Any] = field(default_factory=dict)  # e.g. the simulated robot both sim adapters drive
+
+
+def installed(group: str) -> dict[str, Any]:
+    return {ep.name: ep for ep in entry_points(group=group)}
+
+
+def create(group: str, node: Node, ctx: AdapterContext) -> Any:
+    """Build the adapter a config section names with ``type:``; unknown names list the installed ones."""
+    kind = "pose source" if group == POSE_SOURCES else "drive sink"
+    eps = installed(group)
+    name = node.string("type", next(iter(sorted(eps)), "none"))
+    if name not in eps:
+        have = ", ".join(sorted(eps)) or "none"
+        raise ConfigError(f"{node.path}.type", f"unknown {kind} {name!r}; installed: {have}")
+    factory: Callable[[Node, AdapterContext], Any] = eps[name].load()
+    adapter = factory(node, ctx)
+    node.done()
+    return adapter

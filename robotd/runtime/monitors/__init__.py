@@ -1,0 +1,20 @@
+"""Safety monitors: the checks the loop makes every tick, one small object each.
+
+A monitor looks at the tick (:class:`~robotd.runtime.monitors.base.Tick`) and returns ``None``
+(all well) or a :class:`~robotd.runtime.monitors.base.Verdict`: hold the wheels this tick, or end
+the mission with a reason and a detail. The loop runs them in order and acts on the first verdict.
+"""
+
+from robotd.runtime.monitors.base import Monitor, Tick, Verdict, end, hold
+from robotd.runtime.monitors.free_space import FreeSpace
+from robotd.runtime.monitors.pose_fresh import FirstPose, StalePose
+from robotd.runtime.monitors.timeout import MissionTimeout
+
+__all__ = ["Monitor", "Tick", "Verdict", "end", "hold", "FreeSpace", "FirstPose", "StalePose", "MissionTimeout",
+           "default_monitors"]
+
+
+def default_monitors(params, world) -> list[Monitor]:  # noqa: ANN001 — LoopParams, World (no import cycle)
+    """The monitors every mission runs, in the order they are checked."""
+    return [MissionTimeout(params.mission_timeout_s), FirstPose(params.startup_timeout_s),
+            StalePose(params.pose_timeout_s, params.resume_after_stale), FreeSpace(world)]

@@ -1,0 +1,104 @@
+"""The parts' import directions (docs/architecture.md), read from the source with `ast`.
+
+A part may import only the parts listed for it; the control maths imports no other part at all.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# part → parts it may import (besides itself). Missing parts of robotd are listed so that a new
+# folder fails here until someone decides where it sits.
+ALLOWED = {
+    "control": set(),
+    "plant": {"control", "runtime"},
+    "config": {"control", "runtime", "telemetry"},
+    "runtime": {"control", "config", "telemetry", "plant"},
+    "telemetry": {"control", "runtime", "config"},
+    "offline": {"control", "config", "runtime", "telemetry", "plant"},
+    "cli": {"control", "config", "runtime", "telemetry", "offline", "plant", "adapters"},
+    "adapters": {"config", "runtime", "telemetry", "plant"},
+}
+COMPAT = {"robotd/adapters.py", "robotd/schema.py"}  # aliases kept for third-party adapters
+
+
+def part_of_module(name: str) -> str | None:
+    parts = name.split(".")
+    if parts[0] == "robotd_adapters":
+        return "adapters"
+    if parts[0] != "robotd" or len(parts) < 2:
+        return None
+    return "adapters" if parts[1] in ("adapters", "schema") else parts[1]  # compat aliases
+
+
+def part_of_file(path: Path) -> str:
+    rel = path.relative_to(ROOT)
+    return "adapters" if rel.parts[0] == "adapters" else rel.parts[1]
+
+
+def imported_modules(path: Path) -> list[tuple[int, str]]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module == "robotd":  # `from robotd import config`
+                out += [(node.lineno, f"robotd.{a.name}") for a in node.names]
+            else:
+                out.append((node.lineno, node.module))
+    return out
+
+
+def source_files() -> list[Path]:
+    files = [p for p in (ROOT / "robotd").rglob("*.py") if p.parent != ROOT / "robotd"]
+    return sorted(files + list((ROOT / "adapters").glob("*.py")))
+
+
+@pytest.mark.parametrize("path", source_files(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_follow_the_parts(path: Path) -> None:
+    part = part_of_file(path)
+    assert part in ALLOWED, f"{part}: a new part — add it to ALLOWED and docs/architecture.md"
+    bad = []
+    for line, mod in imported_modules(path):
+        other = part_of_module(mod)
+        if other is not None and other != part and other not in ALLOWED[part]:
+            bad.append(f"line {line}: {mod} ({part} may not import {other})")
+    assert not bad, "\n".join(bad)
+
+
+def test_control_imports_no_other_part_even_lazily() -> None:
+    """The maths is importable and usable with the daemon, adapters, telemetry and CLI absent."""
+    for path in sorted((ROOT / "robotd" / "control").glob("*.py")):
+        for line, mod in imported_modules(path):
+            other = part_of_module(mod)
+            assert other in (None, "control"), f"{path.name}:{line} imports {mod}"
+
+
+def test_checker_sees_a_violation(tmp_path: Path) -> None:
+    """The walker itself can fail: a control module importing the loop is reported."""
+    f = tmp_path / "bad.py"
+    f.write_text("def f():\n    from robotd.runtime.loop import ControlLoop\n    from robotd import cli\n")
+    mods = [part_of_module(m) for _, m in imported_modules(f)]
+    assert mods == ["runtime", "cli"]
+
+
+def test_top_level_holds_only_parts_and_compat_aliases() -> None:
+    entry = {"robotd/__init__.py", "robotd/__main__.py"}
+    flat = {str(p.relative_to(ROOT)) for p in (ROOT / "robotd").glob("*.py")} - entry
+    assert flat == COMPAT
+
+
+def test_compat_aliases_still_work() -> None:
+    from robotd import adapters, schema
+    from robotd.config import schema as new_schema
+    from robotd.runtime import adapters as new
+
+    assert adapters.PoseSource is new.PoseSource and adapters.create is new.create
+    assert adapters.POSE_SOURCES == "robotd.pose_sources" and adapters.DRIVE_SINKS == "robotd.drive_sinks"
+    assert schema.ConfigError is new_schema.ConfigError and schema.Node is new_schema.Node
