@@ -85,6 +85,8 @@ def run(
         raise fail(str(e)) from None
     if as_json:
         typer.echo(json.dumps(summary))
+    elif "error" in summary:  # a device that could not be opened: nothing was sent
+        typer.echo(f"robotd: error: {summary['detail']}", err=True)
     else:
         fp = summary["final_pose"]
         lp = summary["loop"]

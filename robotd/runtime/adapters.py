@@ -24,10 +24,24 @@ from robotd.control.world import Pose
 from robotd.runtime.clock import Clock
 
 __all__ = ["POSE_SOURCES", "DRIVE_SINKS", "PoseSample", "PoseSource", "DriveSink", "AdapterContext",
-           "installed", "create"]
+           "DeviceError", "installed", "create"]
 
 POSE_SOURCES = "robotd.pose_sources"
 DRIVE_SINKS = "robotd.drive_sinks"
+
+
+class DeviceError(Exception):
+    """An adapter could not open or talk to its device (raised from ``open()``).
+
+    ``field`` is the config field to look at (``drive.port``, ``pose_source.bind``), ``fix`` what to
+    do about it. ``usage`` is True when the user must change the config or the command line
+    (exit 2) and False when the device exists but does not respond (exit 1). The loop opens every
+    adapter before it sends anything, so such an error never follows a command.
+    """
+
+    def __init__(self, field: str, message: str, fix: str = "", usage: bool = True):
+        super().__init__(f"{field}: {message}" + (f"; {fix}" if fix else ""))
+        self.field, self.message, self.fix, self.usage = field, message, fix, usage
 
 
 @dataclass(frozen=True, slots=True)

@@ -121,4 +121,12 @@ def run_mission(cfg: Config, speed: float = 1.0,
         summary["log"] = log
     if sig_code is not None:
         return summary, sig_code
-    return summary, 0 if summary["arrived"] else 1
+    return summary, exit_code(loop, summary)
+
+
+def exit_code(loop: ControlLoop, summary: dict) -> int:
+    """0 arrived, 2 a device error the user must fix in config/usage, 1 anything else."""
+    if summary["arrived"]:
+        return 0
+    e = loop.device_error
+    return 2 if e is not None and e.usage else 1

@@ -14,17 +14,18 @@ import gc
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from robotd.control.angles import wrap
 from robotd.control.controller import Controller
 from robotd.control.limits import Limits
 from robotd.control.world import Pose, World
-from robotd.runtime.adapters import DriveSink, PoseSample, PoseSource
+from robotd.runtime.adapters import DeviceError, DriveSink, PoseSample, PoseSource
 from robotd.runtime.clock import Clock, TickSchedule
 from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Tick, default_monitors
 from robotd.runtime.outliers import OutlierGate
+from robotd.runtime.stats import LoopStats
 from robotd.telemetry.stages import StageTelemetry
 
 
@@ -36,40 +37,6 @@ class LoopParams:
     mission_timeout_s: float = 60.0
     stop_timeout_s: float = 2.0  # a sink that cannot confirm a stop by then is reported
     resume_after_stale: bool = True  # False: a stale pose aborts the mission instead of holding
-
-
-def percentile(sorted_vals: list[float], q: float) -> float:
-    if not sorted_vals:
-        return 0.0
-    return sorted_vals[min(len(sorted_vals) - 1, int(q * (len(sorted_vals) - 1) + 0.5))]
-
-
-@dataclass
-class LoopStats:
-    lateness: list[float] = field(default_factory=list)
-    compute: list[float] = field(default_factory=list)
-    pose_age: list[float] = field(default_factory=list)
-    ticks: int = 0
-    overruns: int = 0
-    elapsed: float = 0.0
-
-    def summary(self) -> dict:
-        lat = sorted(self.lateness)
-        comp = sorted(self.compute)
-        age = sorted(self.pose_age)
-        ms = 1000.0
-        return {
-            "rate_hz": self.ticks / self.elapsed if self.elapsed > 0 else 0.0,
-            "ticks": self.ticks,
-            "lateness_p50_ms": percentile(lat, 0.5) * ms,
-            "lateness_p99_ms": percentile(lat, 0.99) * ms,
-            "lateness_max_ms": (lat[-1] if lat else 0.0) * ms,
-            "overruns": self.overruns,
-            "compute_p50_ms": percentile(comp, 0.5) * ms,
-            "compute_p99_ms": percentile(comp, 0.99) * ms,
-            "pose_age_p50_ms": percentile(age, 0.5) * ms,
-            "pose_age_p99_ms": percentile(age, 0.99) * ms,
-        }
 
 
 @dataclass
@@ -117,6 +84,7 @@ class ControlLoop:
         self.events: list[tuple[float, str]] = []
         self._stop_request: tuple[str, str] | None = None
         self._wake = asyncio.Event()
+        self.device_error: DeviceError | None = None  # an adapter that could not open (nothing was sent)
         self._source_error: BaseException | None = None
         self._prev = (0.0, 0.0)
         self._sigma = 1
@@ -151,6 +119,26 @@ class ControlLoop:
             raise
         except BaseException as e:  # noqa: BLE001 — any adapter failure is a fault, reported below
             self._source_error = e
+
+    async def _open_adapters(self) -> bool:
+        """Open the pose source, then the drive: a source that cannot open never follows the
+        drive's handshake. A :class:`DeviceError` ends the mission as a fault before any command."""
+        opened: list = []
+        try:
+            for a in (self.source, self.sink):
+                await a.open()
+                opened.append(a)
+        except DeviceError as e:
+            self.device_error = e
+            self.mission.start()
+            self.mission.finish(State.FAULTED, "fault", str(e))
+            for a in reversed(opened):
+                try:
+                    await a.close()
+                except Exception:  # noqa: BLE001, S110 — closing after a failed open is best effort
+                    pass
+            return False
+        return True
 
     async def _stop_wheels(self) -> None:
         if not self.stopped:
@@ -202,8 +190,8 @@ class ControlLoop:
     async def run(self) -> None:
         clock, st = self.clock, self.stats
         period = 1.0 / self.p.rate_hz
-        await self.sink.open()
-        await self.source.open()
+        if not await self._open_adapters():
+            return
         # Everything built so far lives for the whole mission: move it out of the cyclic
         # collector's generations so its collections stay short during the run.
         gc.collect()
@@ -312,6 +300,9 @@ class ControlLoop:
         out: dict = {"arrived": self.mission.state is State.ARRIVED, "reason": self.mission.reason or "aborted"}
         if self.mission.detail:
             out["detail"] = self.mission.detail
+        if self.device_error is not None:
+            e = self.device_error
+            out["error"] = {"field": e.field, "message": e.message, "fix": e.fix}
         if p is not None:
             out["final_pose"] = {"x": p.x, "y": p.y, "theta_deg": math.degrees(p.theta)}
             out["position_error_m"] = math.hypot(p.x - self.goal.x, p.y - self.goal.y)
