@@ -23,9 +23,21 @@ app = typer.Typer(
 EXIT_ARRIVED, EXIT_NOT_ARRIVED, EXIT_USAGE = 0, 1, 2
 
 
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"robotd {version('robotd')}")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _root() -> None:
-    """Run `robotd COMMAND --help` for the options of each command."""
+def _root(
+    _v: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                     help="Print the version and exit.")] = False,
+) -> None:
+    """Run `robotd COMMAND --help` for the options of each command. CONFIG arguments take a path
+    or the name of a shipped config (`robotd configs` lists them)."""
 
 
 def fail(message: str, code: int = EXIT_USAGE) -> typer.Exit:
@@ -35,8 +47,15 @@ def fail(message: str, code: int = EXIT_USAGE) -> typer.Exit:
 
 
 def load_config(path: Path, **kw) -> config_mod.Config:
+    """Load a config by path, or by the name of a shipped one (`robotd configs`)."""
+    from robotd.config import shipped
+
+    resolved = shipped.resolve(path)
+    if not resolved.exists():
+        raise fail(f"config file not found: {path} (nor is it the name of a shipped config: "
+                   f"{', '.join(shipped.names())})")
     try:
-        return config_mod.load(path, **kw)
+        return config_mod.load(resolved, **kw)
     except ConfigError as e:
         raise fail(str(e)) from None
 
@@ -45,7 +64,8 @@ def stamp() -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
 
 
-ConfigArg = Annotated[Path, typer.Argument(help="YAML config (see configs/annotated.yaml).", show_default=False)]
+ConfigArg = Annotated[Path, typer.Argument(help="YAML config file, or a shipped config's name (`robotd configs`).",
+                                            show_default=False)]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")]
 
 

@@ -72,7 +72,7 @@ def vicon_emit(
 
 @app.command()
 def demo(
-    config: Annotated[Path, typer.Argument(help="Scenario (world, goal, start, gains).")] = Path("configs/sim.yaml"),
+    config: Annotated[Path, typer.Argument(help="Scenario (world, goal, start, gains).")] = Path("sim"),
     baud: Annotated[int, typer.Option(help="Baud rate of the mock serial line.")] = 19200,
     out_dir: Annotated[Path, typer.Option(help="Where the log goes.")] = Path("logs"),
     spikes: Annotated[bool, typer.Option(help="Mocap spikes as in the paper's Fig. 9: a start-up burst and "
