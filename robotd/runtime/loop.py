@@ -165,7 +165,7 @@ class ControlLoop:
         pose = self.latest
         tick = Tick(now, t_mission, pose, self._prev)
         if pose is not None:
-            self.stats.pose_age.append(now - pose.t)
+            self.stats.pose_age.add(now - pose.t)
         verdict = None
         for mon in self.monitors:
             verdict = mon.check(tick)
@@ -206,7 +206,7 @@ class ControlLoop:
                 deadline = sched.deadline
                 await clock.sleep_until(deadline)
                 now = clock.now()
-                st.lateness.append(now - deadline)
+                st.lateness.add(now - deadline)
                 c0 = time.perf_counter()
                 try:
                     cmd = self._decide(now, now - t0)
@@ -214,7 +214,7 @@ class ControlLoop:
                     self.mission.finish(State.FAULTED, "fault", f"controller: {type(e).__name__}: {e}")
                     cmd = None
                 compute = time.perf_counter() - c0
-                st.compute.append(compute)
+                st.compute.add(compute)
                 st.ticks += 1
                 if cmd is None:
                     try:
@@ -253,6 +253,9 @@ class ControlLoop:
                 self._event(clock.now(), f"FINAL STOP NOT CONFIRMED: {type(e).__name__}: {e}")
                 self.mission.finish(State.FAULTED, "fault", f"drive: stop not confirmed: {e}")
             finally:
+                # give the mission's objects back to the collector: frozen ones are never freed,
+                # and a daemon serving missions for days would keep every mission's garbage
+                gc.unfreeze()
                 await self.source.close()
                 await self.sink.close()
         if self.on_progress is not None:
@@ -262,9 +265,9 @@ class ControlLoop:
         """After the tick's I/O: what this tick saw and did, onto the bus."""
         tel, st = self.tel, self.stats
         k = st.ticks - 1
-        age = st.pose_age[-1] if self.latest is not None and st.pose_age else None
+        age = st.pose_age.last if self.latest is not None else None
         state = self.mission.state.value
-        tel.tick(k, t, now, st.lateness[-1], compute, age, state, commanded)
+        tel.tick(k, t, now, st.lateness.last, compute, age, state, commanded)
         if commanded and self._last is not None:
             pose, c, (v, w), prev = self._last
             tel.cmd(k, t, now, pose, c, v, w, prev)

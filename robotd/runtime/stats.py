@@ -1,39 +1,63 @@
-"""Per-tick loop statistics: lateness, compute time, pose age; the summary's percentiles."""
+"""Per-tick loop statistics in bounded memory: lateness, compute time and pose age as streaming
+HDR histograms (a mission of any length costs the same few hundred kB), and their summary."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from hdrh.histogram import HdrHistogram
 
-def percentile(sorted_vals: list[float], q: float) -> float:
-    if not sorted_vals:
-        return 0.0
-    return sorted_vals[min(len(sorted_vals) - 1, int(q * (len(sorted_vals) - 1) + 0.5))]
+_NS = 1e9
+_MAX_NS = 100 * 10**9  # 100 s: anything longer is recorded as 100 s
+
+
+class Distribution:
+    """A duration's distribution (seconds in, seconds out) to 3 significant digits over 1 ns–100 s,
+    plus the last value added (what the tick's telemetry reports)."""
+
+    __slots__ = ("_h", "last")
+
+    def __init__(self) -> None:
+        self._h = HdrHistogram(1, _MAX_NS, 3)
+        self.last: float | None = None
+
+    def add(self, seconds: float) -> None:
+        self.last = seconds
+        # negative values (a clock that never sleeps past its deadline) count as 1 ns
+        self._h.record_value(min(_MAX_NS, max(1, int(seconds * _NS))))
+
+    def __len__(self) -> int:
+        return self._h.get_total_count()
+
+    def quantile(self, q: float) -> float:
+        return self._h.get_value_at_percentile(100.0 * q) / _NS if len(self) else 0.0
+
+    @property
+    def max(self) -> float:
+        return self._h.get_max_value() / _NS if len(self) else 0.0
 
 
 @dataclass
 class LoopStats:
-    lateness: list[float] = field(default_factory=list)
-    compute: list[float] = field(default_factory=list)
-    pose_age: list[float] = field(default_factory=list)
+    lateness: Distribution = field(default_factory=Distribution)
+    compute: Distribution = field(default_factory=Distribution)
+    pose_age: Distribution = field(default_factory=Distribution)
     ticks: int = 0
     overruns: int = 0
     elapsed: float = 0.0
 
     def summary(self) -> dict:
-        lat = sorted(self.lateness)
-        comp = sorted(self.compute)
-        age = sorted(self.pose_age)
         ms = 1000.0
+        lat, comp, age = self.lateness, self.compute, self.pose_age
         return {
             "rate_hz": self.ticks / self.elapsed if self.elapsed > 0 else 0.0,
             "ticks": self.ticks,
-            "lateness_p50_ms": percentile(lat, 0.5) * ms,
-            "lateness_p99_ms": percentile(lat, 0.99) * ms,
-            "lateness_max_ms": (lat[-1] if lat else 0.0) * ms,
+            "lateness_p50_ms": lat.quantile(0.5) * ms,
+            "lateness_p99_ms": lat.quantile(0.99) * ms,
+            "lateness_max_ms": lat.max * ms,
             "overruns": self.overruns,
-            "compute_p50_ms": percentile(comp, 0.5) * ms,
-            "compute_p99_ms": percentile(comp, 0.99) * ms,
-            "pose_age_p50_ms": percentile(age, 0.5) * ms,
-            "pose_age_p99_ms": percentile(age, 0.99) * ms,
+            "compute_p50_ms": comp.quantile(0.5) * ms,
+            "compute_p99_ms": comp.quantile(0.99) * ms,
+            "pose_age_p50_ms": age.quantile(0.5) * ms,
+            "pose_age_p99_ms": age.quantile(0.99) * ms,
         }
