@@ -41,6 +41,10 @@ class ScaledClock:
         real = (t - self.now()) / self.speed
         if real > self.spin_s:
             await asyncio.sleep(real - self.spin_s)
+        else:
+            # always give the event loop a turn: a caller that is already past its deadline
+            # (a source asked for 10 MHz) would otherwise never let signals or ticks run
+            await asyncio.sleep(0)
         while self.now() < t:
             await asyncio.sleep(0)
 

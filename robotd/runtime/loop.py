@@ -105,6 +105,8 @@ class ControlLoop:
     async def _consume(self) -> None:
         try:
             async for p in self.source.poses():
+                # one event-loop turn per pose: a source that never awaits cannot starve the ticks
+                await asyncio.sleep(0)
                 self.raw_count += 1
                 self.raw_latest = p  # kept for telemetry alongside the filtered one
                 raw = p
