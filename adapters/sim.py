@@ -52,6 +52,9 @@ class SimPoseSource:
         pending: collections.deque[PoseSample] = collections.deque()
         t = self.clock.now()
         while True:
+            # stamp the measurement when it is taken: after a stall the schedule is behind, and a
+            # burst of poses with the scheduled (past) stamps would show motion that never was
+            t = max(t, self.clock.now())
             x, y, th = self.robot.pose()
             if self.noise_m or self.noise:
                 x += self.rng.gauss(0.0, self.noise_m)

@@ -73,6 +73,23 @@ loop:                 # `robotd run`
   mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1
   resume_after_stale: true # false: a stale pose aborts the mission instead of holding until poses return
 
+monitors:             # `robotd run`: safety checks beyond stale pose and free space
+  motion:             # does the robot do what it is told? Compares the motion seen in the poses with
+                      # the commands sent; a persistent disagreement stops the wheels and ends the
+                      # mission as a fault naming the likely cause (channels swapped, a sign inverted,
+                      # wrong wheel kinematics, not moving)
+    enabled: true
+    window_s: 0.25    # observation window for the observed speeds
+    lag_s: 0.15       # at least the real command-to-motion lag (actuator lag + latency): any lag from 0
+                      # to this is accepted as normal
+    persist_s: 0.15   # a symptom must last this long (and be seen in 4 windows) before it trips
+    stuck_s: 1.0      # "not moving although commanded" must last this long
+    v_min: 0.05       # m/s: slower commands are not judged
+    omega_min: 0.3    # rad/s: slower turns are not judged
+    ratio_max: 1.12   # observed/commanded above this is "faster than commanded"
+    v_noise: 0.02     # m/s and rad/s of measurement noise allowed on top
+    omega_noise: 0.1
+
 # pose_source: {type: replay, file: logs/robot1-….mcap, stream: pose/raw}  # a recorded run's poses
 
 pose_source:          # `robotd run`: which installed pose source, and its options

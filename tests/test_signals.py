@@ -19,7 +19,9 @@ from helpers import ROOT
 # has ticked once, and the mock drive's record on exit. Adapters are built by the real assemble
 # code; only the source object is swapped for the test's misbehaving one.
 CHILD = r'''
-import asyncio, json, sys
+import asyncio, json, os, sys, threading
+# die with the test: if pytest itself is killed, our stdin closes (a flooding child must not linger)
+threading.Thread(target=lambda: (sys.stdin.read(), os._exit(3)), daemon=True).start()
 from dataclasses import replace
 from robotd import config
 from robotd.runtime import assemble
@@ -76,7 +78,7 @@ sys.exit(code or 0)
 def test_signal_stops_wheels_and_exits_within_a_second(kind, sig, tmp_path):
     record = tmp_path / "record.json"
     proc = subprocess.Popen([sys.executable, "-c", CHILD, kind, str(record), str(ROOT / "configs" / "sim.yaml")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         # wait for the loop's first ticks (an event, not a sleep); a starved loop never gets there
         ready, _, _ = select.select([proc.stdout], [], [], 20.0)
@@ -91,8 +93,8 @@ def test_signal_stops_wheels_and_exits_within_a_second(kind, sig, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+        for f in (proc.stdin, proc.stdout, proc.stderr):
+            f.close()
     assert code == {signal.SIGTERM: 143, signal.SIGINT: 130}[sig]
     assert took < 1.0, f"{took:.3f} s from signal to exit"
     out = json.loads(record.read_text())

@@ -20,6 +20,7 @@ from robotd.control.limits import Limits
 from robotd.control.shapes import Circle, Shape, Superellipse
 from robotd.control.world import Pose, World
 from robotd.runtime.loop import LoopParams
+from robotd.runtime.monitors.motion import MotionParams
 from robotd.runtime.outliers import GateParams
 from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
 
@@ -52,6 +53,7 @@ class Config:
     outliers: GateParams | None = field(default_factory=GateParams)
     lam_setting: float | None = None  # None: λ was chosen automatically
     telemetry: BusSettings = field(default_factory=BusSettings)
+    motion: MotionParams = field(default_factory=MotionParams)
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -98,6 +100,26 @@ def resolve_lambda(world: World, goal: Pose, kappa: float, setting: float | None
         raise ConfigError("field.lambda", "no λ from 10 to 1e15 keeps the room-to-disk map orientation-preserving "
                                           "here; run `robotd check` and consider field.rho0 or simpler shapes")
     return lam
+
+
+def _motion_monitor(mon: Node) -> MotionParams:
+    m = mon.section("motion")
+    d = MotionParams()
+    params = MotionParams(
+        enabled=m.boolean("enabled", d.enabled),
+        window_s=m.number("window_s", d.window_s, ge=0.05, le=2.0),
+        lag_s=m.number("lag_s", d.lag_s, ge=0, le=2.0),
+        persist_s=m.number("persist_s", d.persist_s, ge=0, le=5.0),
+        stuck_s=m.number("stuck_s", d.stuck_s, gt=0, le=30.0),
+        v_min=m.number("v_min", d.v_min, gt=0),
+        omega_min=m.number("omega_min", d.omega_min, gt=0),
+        ratio_max=m.number("ratio_max", d.ratio_max, gt=1),
+        v_noise=m.number("v_noise", d.v_noise, ge=0),
+        omega_noise=m.number("omega_noise", d.omega_noise, ge=0),
+    )
+    m.done()
+    mon.done()
+    return params
 
 
 def parse(data: Any, path: str = "<config>") -> Config:
@@ -166,6 +188,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         resume_after_stale=lp.boolean("resume_after_stale", True),
     )
     lp.done()
+    motion = _motion_monitor(top.section("monitors"))
     og = top.section("outliers")
     gate: GateParams | None = GateParams(
         v_max=og.number("v_max", 1.5 * limits.v_max + 0.5, gt=0),
@@ -221,7 +244,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry)
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, motion)
 
 
 class MultiConfigError(ConfigError):

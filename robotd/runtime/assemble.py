@@ -17,6 +17,7 @@ from robotd.runtime import adapters
 from robotd.runtime.adapters import AdapterContext
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
+from robotd.runtime.monitors import default_monitors
 from robotd.runtime.outliers import OutlierGate
 from robotd.telemetry.bus import PREFIX, Bus, BusError, open_session
 from robotd.telemetry.recorder import Recorder
@@ -41,7 +42,7 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
         )
     gate = OutlierGate(cfg.outliers) if cfg.outliers is not None else None
     loop = ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
-                       on_progress, gate)
+                       on_progress, gate, monitors=default_monitors(cfg.loop, cfg.world, cfg.motion))
     loop.telemetry_parts = None
     return loop
 

@@ -86,7 +86,8 @@ class ControlLoop:
         self._wake = asyncio.Event()
         self.device_error: DeviceError | None = None  # an adapter that could not open (nothing was sent)
         self._source_error: BaseException | None = None
-        self._prev = (0.0, 0.0)
+        self._prev = (0.0, 0.0)  # the last command the drive took, and when it was handed over
+        self._prev_at = 0.0
         self._sigma = 1
         # the per-tick safety checks, in order; the first verdict wins
         self.monitors: list[Monitor] = default_monitors(params, world) if monitors is None else list(monitors)
@@ -144,9 +145,10 @@ class ControlLoop:
 
     async def _stop_wheels(self) -> None:
         if not self.stopped:
+            t_stop = self.clock.now()
             await asyncio.wait_for(self.sink.stop(), self.p.stop_timeout_s)
             self.stopped = True
-            self._prev = (0.0, 0.0)
+            self._prev, self._prev_at = (0.0, 0.0), t_stop
 
     def _event(self, now: float, what: str) -> None:
         self.events.append((now, what))
@@ -165,7 +167,7 @@ class ControlLoop:
             m.finish(State.FAULTED, "fault", f"pose source: {type(e).__name__}: {e}")
             return None
         pose = self.latest
-        tick = Tick(now, t_mission, pose, self._prev)
+        tick = Tick(now, t_mission, pose, self._prev, self._prev_at)
         if pose is not None:
             self.stats.pose_age.add(now - pose.t)
         verdict = None
@@ -226,12 +228,13 @@ class ControlLoop:
                         break
                 else:
                     self.stopped = False  # before the await: a failed send may still have reached the wheels
+                    t_send = clock.now()
                     try:
                         await self.sink.send(*cmd)
                     except Exception as e:  # noqa: BLE001
                         self.mission.finish(State.FAULTED, "fault", f"drive: {type(e).__name__}: {e}")
                     else:
-                        self._prev = cmd
+                        self._prev, self._prev_at = cmd, t_send
                 if self.tel is not None:
                     self._publish(now, now - t0, compute, cmd is not None)
                 if self.on_progress is not None and now >= next_progress:

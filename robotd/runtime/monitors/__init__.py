@@ -7,14 +7,18 @@ the mission with a reason and a detail. The loop runs them in order and acts on 
 
 from robotd.runtime.monitors.base import Monitor, Tick, Verdict, end, hold
 from robotd.runtime.monitors.free_space import FreeSpace
+from robotd.runtime.monitors.motion import MotionMonitor, MotionParams
 from robotd.runtime.monitors.pose_fresh import FirstPose, StalePose
 from robotd.runtime.monitors.timeout import MissionTimeout
 
 __all__ = ["Monitor", "Tick", "Verdict", "end", "hold", "FreeSpace", "FirstPose", "StalePose", "MissionTimeout",
-           "default_monitors"]
+           "MotionMonitor", "MotionParams", "default_monitors"]
 
 
-def default_monitors(params, world) -> list[Monitor]:  # noqa: ANN001 — LoopParams, World (no import cycle)
-    """The monitors every mission runs, in the order they are checked."""
-    return [MissionTimeout(params.mission_timeout_s), FirstPose(params.startup_timeout_s),
+def default_monitors(params, world, motion: MotionParams | None = None) -> list[Monitor]:  # noqa: ANN001
+    """The monitors every mission runs, in the order they are checked (``params`` the LoopParams,
+    ``world`` the World; not imported here to keep this package free of cycles)."""
+    # the motion monitor goes first: it must see every tick's command, including the ticks on
+    # which a later monitor holds the wheels (it never holds, it only ends a mission)
+    return [MotionMonitor(motion), MissionTimeout(params.mission_timeout_s), FirstPose(params.startup_timeout_s),
             StalePose(params.pose_timeout_s, params.resume_after_stale), FreeSpace(world)]

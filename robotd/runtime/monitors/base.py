@@ -17,6 +17,7 @@ class Tick:
     t: float  # mission time
     pose: PoseSample | None  # newest pose the outlier gate accepted (None: none yet)
     prev_command: tuple[float, float]  # (v, ω) last sent to the drive; (0, 0) after a stop
+    prev_since: float = 0.0  # clock time it was handed to the drive
     events: list[str] = field(default_factory=list)  # notes for the event log and telemetry
 
     @property
