@@ -69,101 +69,96 @@ class Axis:
         return self.now * self.lagged > 0 and abs(self.small) >= threshold
 
 
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """A command (v, ω) in force from ``start``, with the lag model's state at ``start`` and the
+    running integrals of the command (I) and of the lagged command (J) up to ``start``: any window's
+    mean is then two lookups, not a sum over every tick in it."""
+
+    start: float
+    v: float
+    w: float
+    ev: float
+    ew: float
+    iv: float
+    iw: float
+    jv: float
+    jw: float
+
+    def integral(self, t: float, tau: float) -> tuple[float, float, float, float]:
+        """(∫v, ∫ω, ∫v_lagged, ∫ω_lagged) from the first segment's start to t (t in this segment):
+        within it the lagged command is u + (e − u)·exp(−(s − start)/τ)."""
+        span = t - self.start
+        decay = tau * (1.0 - math.exp(-span / tau)) if tau > 0 else 0.0
+        return (self.iv + self.v * span, self.iw + self.w * span,
+                self.jv + self.v * span + (self.ev - self.v) * decay,
+                self.jw + self.w * span + (self.ew - self.w) * decay)
+
+    def next(self, start: float, v: float, w: float, tau: float) -> Segment:
+        iv, iw, jv, jw = self.integral(start, tau)
+        k = math.exp(-(start - self.start) / tau) if tau > 0 else 0.0
+        return Segment(start, v, w, self.v + (self.ev - self.v) * k, self.w + (self.ew - self.w) * k,
+                       iv, iw, jv, jw)
+
+
 class MotionMonitor:
     def __init__(self, p: MotionParams | None = None):
         self.p = p or MotionParams()
-        self._poses: deque = deque()  # (t, x, y, θ unwrapped) of accepted poses, newest last
-        # the command as a piecewise-constant input: (start, v, ω, lagged v, lagged ω at start);
-        # before the first command the robot was told nothing, i.e. to stand still
-        self._segs: deque = deque([(-math.inf, 0.0, 0.0, 0.0, 0.0)])
+        self._poses: deque = deque()  # (t, x, y, θ unwrapped, gap to the previous pose), newest last
+        # the command as a piecewise-constant input, one Segment per change; before the first
+        # command the robot was told nothing, i.e. to stand still
+        self._segs: deque[Segment] = deque()
         # symptom → (mission time first seen, windows that showed it) in the current run of it
         self._since: dict[str, tuple[float, int]] = {}
         self._judged_up_to: float | None = None  # newest pose time of the last judged window
 
-    def _lagged(self, seg: tuple, t: float) -> tuple[float, float]:
-        """The lag model's state at time t within a segment (exact first-order response)."""
-        a, v, w, ev, ew = seg
-        tau = self.p.lag_s
-        if tau <= 0 or math.isinf(a):
-            return (v, w) if tau <= 0 else (ev, ew)
-        k = math.exp(-(t - a) / tau)
-        return v + (ev - v) * k, w + (ew - w) * k
-
     def _update_expected(self, tick: Tick) -> None:
         v, w = tick.prev_command
+        if not self._segs:  # standing still until told otherwise
+            self._segs.append(Segment(min(tick.now, tick.prev_since), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
         last = self._segs[-1]
-        if (v, w) != (last[1], last[2]):
-            start = max(tick.prev_since, last[0])
-            ev, ew = self._lagged(last, start)
-            self._segs.append((start, v, w, ev, ew))
+        if (v, w) != (last.v, last.w):
+            self._segs.append(last.next(max(tick.prev_since, last.start), v, w, self.p.lag_s))
 
-    def _trim(self, now: float) -> None:
-        horizon = now - 2.0 * self.p.window_s
-        while len(self._poses) > 2 and self._poses[1][0] < horizon:
+    def _trim(self) -> None:
+        """Keep one pose at or before the window's start (the window's first sample) and
+        the commands from the one in force then."""
+        start = self._poses[-1][0] - self.p.window_s
+        while len(self._poses) > 1 and self._poses[1][0] <= start:
             self._poses.popleft()
-        while len(self._segs) > 1 and self._segs[1][0] < horizon:
+        first = self._poses[0][0]
+        while len(self._segs) > 1 and self._segs[1].start <= first:
             self._segs.popleft()
 
     def _observed(self) -> tuple[float, float, float, float] | None:
         """(t₀, t₁, v_obs, ω_obs) over the newest window, or None if the poses do not span it."""
-        t1, x1, y1, th1 = self._poses[-1]
-        first = None
-        for s in self._poses:
-            if s[0] <= t1 - self.p.window_s:
-                first = s
-            else:
-                break
-        if first is None:
-            return None
-        t0, x0, y0, th0 = first
+        t1, x1, y1, th1, _ = self._poses[-1]
+        t0, x0, y0, th0, _ = self._poses[0]
         dt = t1 - t0
-        if dt <= 0 or dt > 2.0 * self.p.window_s:  # a gap in the poses: nothing to judge
+        if t0 > t1 - self.p.window_s or dt > 2.0 * self.p.window_s:  # not spanned yet, or a gap
             return None
         dth = th1 - th0  # unwrapped
         mid = th0 + 0.5 * dth
         v = ((x1 - x0) * math.cos(mid) + (y1 - y0) * math.sin(mid)) / dt
         return t0, t1, v, dth / dt
 
-    def _largest_gap(self, t0: float, t1: float) -> float:
-        gap, prev = 0.0, None
-        for s in self._poses:
-            if t0 <= s[0] <= t1:
-                if prev is not None:
-                    gap = max(gap, s[0] - prev)
-                prev = s[0]
-        return gap
+    def _may_alias(self) -> bool:
+        """Could the heading have turned half a turn between two poses of the window?"""
+        gap = max(s[4] for s in self._poses)
+        return gap * max(abs(s.w) for s in self._segs) > 2.0 if gap > 0.05 else False
 
-    def _fastest_turn(self, t0: float, t1: float) -> float:
-        """Largest |ω| commanded in [t0, t1]."""
-        segs = list(self._segs)
-        fast = 0.0
-        for i, seg in enumerate(segs):
-            b = segs[i + 1][0] if i + 1 < len(segs) else math.inf
-            if seg[0] < t1 and b > t0:
-                fast = max(fast, abs(seg[2]))
-        return fast
+    def _integral(self, t: float) -> tuple[float, float, float, float]:
+        segs = self._segs
+        i = len(segs) - 1
+        while i > 0 and segs[i].start > t:
+            i -= 1
+        return segs[i].integral(max(t, segs[i].start), self.p.lag_s)
 
     def _expected_over(self, t0: float, t1: float) -> tuple[Axis, Axis]:
         """Mean expected (v, ω) over [t0, t1], exactly, for no lag and for the full lag."""
-        tau = self.p.lag_s
-        acc = [0.0, 0.0, 0.0, 0.0]
-        segs = list(self._segs)
-        for i, seg in enumerate(segs):
-            a, v, w = seg[0], seg[1], seg[2]
-            b = segs[i + 1][0] if i + 1 < len(segs) else math.inf
-            lo, hi = max(a, t0), min(b, t1)
-            if hi <= lo:
-                continue
-            span = hi - lo
-            ev, ew = self._lagged(seg, lo)
-            # ∫ u + (e(lo) − u)·exp(−(s − lo)/τ) ds over [lo, hi]
-            decay = tau * (1.0 - math.exp(-span / tau)) if tau > 0 else 0.0
-            acc[0] += v * span
-            acc[1] += w * span
-            acc[2] += v * span + (ev - v) * decay
-            acc[3] += w * span + (ew - w) * decay
+        a, b = self._integral(t0), self._integral(t1)
         n = t1 - t0
-        return Axis(acc[0] / n, acc[2] / n), Axis(acc[1] / n, acc[3] / n)
+        return Axis((b[0] - a[0]) / n, (b[2] - a[2]) / n), Axis((b[1] - a[1]) / n, (b[3] - a[3]) / n)
 
     def _symptoms(self, v: float, w: float, ev: Axis, ew: Axis) -> dict[str, str]:
         p = self.p
@@ -218,18 +213,21 @@ class MotionMonitor:
         if pose is None:
             return None
         if not self._poses:
-            self._poses.append((pose.t, pose.x, pose.y, pose.theta))
+            self._poses.append((pose.t, pose.x, pose.y, pose.theta, 0.0))
         elif pose.t > self._poses[-1][0]:
             # heading unwrapped pose to pose, so a fast turn across ±π is not read as a reversal
             last = self._poses[-1]
-            self._poses.append((pose.t, pose.x, pose.y, last[3] + wrap(pose.theta - last[3])))
-        self._trim(tick.now)
+            self._poses.append((pose.t, pose.x, pose.y, last[3] + wrap(pose.theta - last[3]), pose.t - last[0]))
+        self._trim()
+        t1 = self._poses[-1][0]
+        if self._judged_up_to is not None and t1 - self._judged_up_to < self.p.window_s / 10:
+            return None  # judged a window ending moments ago: a new one would tell nothing new
         obs = self._observed()
-        if obs is None or obs[1] == self._judged_up_to:
-            return None  # nothing new to judge (no poses, a gap, or the same window as last tick)
-        self._judged_up_to = obs[1]
-        if self._fastest_turn(obs[0], obs[1]) * self._largest_gap(obs[0], obs[1]) > 2.0:
-            return None  # turning so fast that the heading may have gone half a turn between two poses
+        if obs is None:
+            return None  # not enough poses yet, or a gap in them
+        self._judged_up_to = t1
+        if self._may_alias():
+            return None
         found = self._symptoms(obs[2], obs[3], *self._expected_over(obs[0], obs[1]))
         for name in list(self._since):
             if name not in found:  # a window that shows the symptom gone resets it
