@@ -18,13 +18,26 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import termios
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import serial
 
 from robotd.config.schema import ConfigError, Node
-from robotd.runtime.adapters import AdapterContext
+from robotd.runtime.adapters import AdapterContext, DeviceError
+from robotd.runtime.watchdog import Watchdog
+from robotd_adapters.serial_port import (
+    BY_ID_DIR,
+    DeviceIdentity,
+    check_baud,
+    different_device,
+    identify,
+    open_serial,
+    with_firmware,
+)
 
 PROMPT = b"\r\n>"
 
@@ -72,60 +85,118 @@ class SinkFault(RuntimeError):
         self.kind = kind
 
 
+def wire_time(n_chars: int, baud: int) -> float:
+    """Seconds n characters take on the line (8N1: 10 bits each)."""
+    return 10.0 * n_chars / baud
+
+
+# the longest mogo exchange: command with its \r, then reply and prompt
+MOGO_ROUND_TRIP_CHARS = len("mogo 1:-127 2:-127\r") + len("NAK\r\n>")
+
+
 class CorowareSerialSink:
     simulated = False
 
     def __init__(self, port: str, baud: int, kin: Kinematics, reply_timeout_s: float = 0.1,
-                 resume_after_fault: bool = False, vpid: str | None = None, resend_s: float = 0.1):
+                 resume_after_fault: bool = False, vpid: str | None = None, resend_s: float = 0.1,
+                 unreachable_timeout_s: float = 1.0, handshake_timeout_s: float = 1.0, watchdog_s: float = 0.2,
+                 by_id_dir: Path = BY_ID_DIR):
         self.port_name, self.baud, self.kin = port, baud, kin
         self.reply_timeout = reply_timeout_s
+        self.handshake_timeout = handshake_timeout_s
+        self.unreachable_timeout = unreachable_timeout_s
         self.resume = resume_after_fault
         self.vpid = vpid
         self.resend_s = resend_s
+        self.by_id_dir = by_id_dir
         self.ser: serial.Serial | None = None
         self._buf = bytearray()
         self._reply: asyncio.Future[bytes] | None = None
         self._lock = asyncio.Lock()  # one command in flight
+        # Replies carry no id, but the board answers every command once and in order, so the k-th
+        # prompt since the line was last synchronised answers the k-th command written. The
+        # watchdog thread writes too, hence a thread lock around "number it, write it".
+        self._wire = threading.Lock()
+        self._sent = 0
+        self._answered = 0
+        self._reply_n = 0
+        self._sync_q: asyncio.Queue[bytes] | None = None  # while synchronising, every reply goes here
+        self._port_lost = False
         self._newest: tuple[int, int] | None = None
         self._wake = asyncio.Event()
         self._writer: asyncio.Task | None = None
         self._recovering: asyncio.Task | None = None
         self._fault: SinkFault | None = None  # a fault the mission has not been told about
+        self._refused: SinkFault | None = None  # a different device at our path: never talk to it
+        self._unready_since: float | None = None
         self.faults: list[tuple[float, str]] = []
         self.reconnects = 0
+        self.reopens = 0
+        self.late_replies = 0  # answers to commands we had stopped waiting for: discarded
+        self.unsolicited = 0  # answers to nothing we sent: discarded
         self.ready = False
         self.firmware = ""
+        self.identity: DeviceIdentity | None = None
         self.last_write = 0.0
         self._newest_t = 0.0
         self.timings: list[tuple[float, float]] = []
         self.commands = 0
+        self.watchdog = Watchdog(watchdog_s, self._watchdog_stop, "coroware-watchdog") if watchdog_s > 0 else None
 
     # --- serial plumbing ---------------------------------------------------------
-    def _open_port(self) -> None:
-        self.ser = serial.Serial(self.port_name, self.baud, timeout=0, write_timeout=0, exclusive=True)
+    def _attach(self, ser: serial.Serial) -> None:
+        self.ser = ser
         self._buf.clear()
-        asyncio.get_running_loop().add_reader(self.ser.fileno(), self._readable)
+        self._port_lost = False
+        asyncio.get_running_loop().add_reader(ser.fileno(), self._readable)
 
     def _close_port(self) -> None:
-        if self.ser is not None:
+        with self._wire:
+            ser, self.ser = self.ser, None
+        if ser is not None:
             try:
-                asyncio.get_running_loop().remove_reader(self.ser.fileno())
+                asyncio.get_running_loop().remove_reader(ser.fileno())
             except (ValueError, OSError):
                 pass
             try:
-                self.ser.close()
+                ser.close()
             except OSError:
                 pass
-            self.ser = None
+
+    def _write(self, line: str) -> int:
+        """Write one command line; returns its sequence number. Called from the watchdog thread too."""
+        data = line.encode() + b"\r"
+        with self._wire:
+            if self.ser is None:
+                raise SinkFault("port lost", "not open")
+            try:
+                n = os.write(self.ser.fileno(), data)
+            except OSError as e:
+                raise SinkFault("port lost", str(e)) from None
+            if n != len(data):  # the driver's buffer is full: the board is not reading
+                raise SinkFault("write blocked", f"{n} of {len(data)} bytes of {line!r} written")
+            self._sent += 1
+            self.last_write = time.perf_counter()
+            return self._sent
+
+    def _flush_input(self) -> None:
+        self._buf.clear()
+        if self.ser is not None:
+            try:
+                termios.tcflush(self.ser.fileno(), termios.TCIFLUSH)
+            except termios.error:
+                pass
 
     def _readable(self) -> None:
         try:
             data = os.read(self.ser.fileno(), 4096)
+        except BlockingIOError:
+            return
         except OSError as e:
-            self._fail_pending(SinkFault("port lost", str(e)))
+            self._lost(str(e))
             return
         if not data:
-            self._fail_pending(SinkFault("port lost", "end of file"))
+            self._lost("end of file")
             return
         self._buf += data
         while True:
@@ -134,13 +205,36 @@ class CorowareSerialSink:
                 break
             text = bytes(self._buf[:i]).strip(b"\r\n")
             del self._buf[: i + len(PROMPT)]
-            if self._reply is not None and not self._reply.done():
-                self._reply.set_result(text)
-            else:
-                self._fail_pending(SinkFault("unexpected output", repr(text[:40])))
+            self._on_reply(text)
         if len(self._buf) > 512:  # a reply that never ends in a prompt is garbage, not a reply
             self._buf.clear()
             self._fail_pending(SinkFault("garbage", "no prompt in 512 bytes"))
+
+    def _lost(self, why: str) -> None:
+        # a hung-up tty stays readable forever: stop watching it before anything else
+        try:
+            asyncio.get_running_loop().remove_reader(self.ser.fileno())
+        except (ValueError, OSError, AttributeError):
+            pass
+        self._port_lost = True
+        self._fail_pending(SinkFault("port lost", why))
+
+    def _on_reply(self, text: bytes) -> None:
+        self._answered += 1
+        if self._sync_q is not None:
+            self._sync_q.put_nowait(text)
+            return
+        n = self._answered
+        if self._reply is not None and not self._reply.done() and n == self._reply_n:
+            self._reply.set_result(text)
+        elif n <= self._sent:
+            self.late_replies += 1  # a command we gave up on, or the watchdog's stop
+        else:
+            self._answered = self._sent  # answers nothing we sent: not a reply at all
+            if b"\n" in text or len(text) > 8:
+                self._fail_pending(SinkFault("unexpected banner (board reset?)", repr(text[:40])))
+            else:
+                self.unsolicited += 1
 
     def _fail_pending(self, fault: SinkFault) -> None:
         if self._reply is not None and not self._reply.done():
@@ -148,40 +242,22 @@ class CorowareSerialSink:
         else:
             self._on_fault(fault)
 
-    async def _await_reply(self, what: str) -> str:
-        self._reply = asyncio.get_running_loop().create_future()
-        try:
-            text = await asyncio.wait_for(self._reply, self.reply_timeout)
-        except TimeoutError:
-            raise SinkFault("reply timeout", f"{what!r} got no prompt in {self.reply_timeout * 1000:.0f} ms") from None
-        finally:
-            self._reply = None
-        return text.decode("ascii", "replace")
-
-    async def command(self, line: str, *, skip_banner: bool = False) -> str:
+    async def command(self, line: str) -> str:
         """Send one command and return its reply text (raises SinkFault)."""
         async with self._lock:
-            if self.ser is None:
-                raise SinkFault("port lost", "not open")
-            self._reply = asyncio.get_running_loop().create_future()
-            self.last_write = time.perf_counter()
+            if self._port_lost:
+                raise SinkFault("port lost", "hung up")
+            fut = self._reply = asyncio.get_running_loop().create_future()
             try:
-                self.ser.write(line.encode() + b"\r")
-            except (OSError, serial.SerialException) as e:
-                raise SinkFault("port lost", str(e)) from None
-            self.commands += 1
-            reply = self._reply
-            try:
-                text = await asyncio.wait_for(reply, self.reply_timeout)
+                self._reply_n = self._write(line)
+                self.commands += 1
+                text = await asyncio.wait_for(fut, self.reply_timeout)
             except TimeoutError:
                 ms = self.reply_timeout * 1000
                 raise SinkFault("reply timeout", f"{line!r} got no prompt in {ms:.0f} ms") from None
             finally:
                 self._reply = None
-            out = text.decode("ascii", "replace")
-            while skip_banner and "\n" in out:  # a power-up banner before the reply: read on
-                out = await self._await_reply(line)
-            return out
+            return text.decode("ascii", "replace")
 
     async def _ack(self, line: str) -> None:
         reply = await self.command(line)
@@ -191,47 +267,134 @@ class CorowareSerialSink:
             kind = "unexpected banner (board reset?)" if "\n" in reply or len(reply) > 8 else "garbage"
             raise SinkFault(kind, f"{line!r} → {reply[:40]!r}")
 
-    async def _handshake(self) -> None:
-        fw = await self.command("fw", skip_banner=True)
-        if not fw or fw in ("NAK", "ACK"):
-            raise SinkFault("handshake", f"fw replied {fw!r}")
-        self.firmware = fw.splitlines()[-1]
+    async def _sync(self, strict: bool) -> str:
+        """Bring the line to a known state and return the firmware's answer to ``fw``.
+
+        Stale input is flushed; a banner before the answer is skipped. With ``strict`` (a fresh
+        open: nothing can be outstanding) any other answer fails the handshake. Otherwise (after
+        a fault) ``ACK``/``NAK`` before the version are late replies and are skipped, and after
+        the version we wait for the line to go quiet, so no reply still on its way is later
+        taken for the answer to the next command."""
+        async with self._lock:
+            if self.ser is None or self._port_lost:
+                raise SinkFault("port lost", "not open")
+            self._flush_input()
+            q = self._sync_q = asyncio.Queue()
+            aio = asyncio.get_running_loop()
+            try:
+                self._write("fw")
+                self.commands += 1
+                deadline = aio.time() + self.handshake_timeout
+                skipped: list[str] = []
+                while True:
+                    try:
+                        raw = await asyncio.wait_for(q.get(), max(0.0, deadline - aio.time()))
+                    except TimeoutError:
+                        ms = self.handshake_timeout * 1000
+                        if skipped:
+                            raise SinkFault("handshake", f"'fw' got only {skipped[-3:]} in {ms:.0f} ms") from None
+                        raise SinkFault("handshake timeout", f"no reply to 'fw' in {ms:.0f} ms") from None
+                    text = raw.decode("ascii", "replace").strip()
+                    if not text or "\n" in text:  # a power-up or reset banner precedes its prompt
+                        continue
+                    if text in ("ACK", "NAK") or not text.isprintable():
+                        if strict:
+                            raise SinkFault("handshake", f"'fw' was answered {text[:40]!r}")
+                        skipped.append(text)
+                        continue
+                    break
+                if not strict:
+                    gap = max(0.02, 3 * wire_time(len(text) + 8, self.baud))
+                    while True:
+                        try:
+                            await asyncio.wait_for(q.get(), gap)
+                            self.late_replies += 1
+                        except TimeoutError:
+                            break
+                return text
+            finally:
+                self._sync_q = None
+                with self._wire:
+                    self._answered = self._sent
+
+    async def _start_board(self, strict: bool) -> str:
+        fw = await self._sync(strict)
+        if self.identity is not None:
+            why = different_device(self.identity, with_firmware(self.identity, fw))
+            if why is not None:
+                raise self._refuse(why)
         if self.vpid:
             await self._ack(f"vpid {self.vpid}")
         await self._ack("stop")
+        return fw
 
     # --- faults and reconnection -------------------------------------------------
     def _on_fault(self, fault: SinkFault) -> None:
-        if not self.ready:
+        if not self.ready or self._refused is not None:
             return
         self.ready = False
+        self._unready_since = time.monotonic()
         self.faults.append((time.monotonic(), fault.kind))
         if not self.resume:
             self._fault = fault
         self._recovering = asyncio.get_running_loop().create_task(self._recover())
 
+    def _refuse(self, why: str) -> SinkFault:
+        f = SinkFault("different device", f"{self.port_name}: {why}; refusing to reconnect (the board we were "
+                                          "driving is gone: stop it by hand or e-stop if its wheels may still turn)")
+        self._refused = self._fault = f
+        self.faults.append((time.monotonic(), f.kind))
+        self._close_port()
+        return f
+
+    def _reopen(self) -> None:
+        """Open our path again, only if it is still the device we opened at the start."""
+        self._close_port()
+        ser = open_serial(self.port_name, self.baud)
+        ident = identify(self.port_name, ser.fileno(), self.by_id_dir)
+        why = different_device(replace(self.identity, firmware=""), ident)
+        if why is None and self.identity.is_pty:
+            why = "a pty that hung up never comes back; this one belongs to another process"
+        if why is not None:
+            ser.close()
+            raise self._refuse(why)
+        self.reopens += 1
+        self._attach(ser)
+
     async def _recover(self) -> None:
-        # stop first on the line we have, then reconnect
-        try:
-            await self._ack("stop")
-        except SinkFault:
-            pass
-        delay = 0.05
-        while True:
-            self._close_port()
+        if not self._port_lost:  # stop first on the line we have; late replies are skipped by number
             try:
-                self._open_port()
-                await self._handshake()
+                await self._ack("stop")
+            except SinkFault:
+                pass
+        delay = 0.05
+        while self._refused is None:
+            try:
+                if self._port_lost or self.ser is None:
+                    self._reopen()
+                await self._start_board(strict=False)
                 self.reconnects += 1
+                self._unready_since = None
                 self.ready = True
                 return
-            except (SinkFault, OSError, serial.SerialException):
-                await asyncio.sleep(delay)  # backoff between reconnection attempts
-                delay = min(2 * delay, 2.0)
+            except (SinkFault, DeviceError, OSError, serial.SerialException):
+                if self._refused is not None:
+                    return
+                await asyncio.sleep(delay)  # backoff between attempts
+                delay = min(2 * delay, 1.0)
+
+    def _watchdog_stop(self) -> None:
+        """From the watchdog thread: the loop has gone quiet while the wheels may move."""
+        try:
+            self._write("stop")
+        except SinkFault:
+            pass
 
     async def _write_loop(self) -> None:
         """Send the newest command whenever the line is free; re-send it every resend_s so a
-        board without its own timeout keeps hearing from us."""
+        board without its own timeout keeps hearing from us — but never a command the loop
+        stopped renewing (the watchdog's bound), which would undo the watchdog's stop."""
+        stale_after = self.watchdog.timeout_s if self.watchdog is not None else math.inf
         while True:
             try:
                 await asyncio.wait_for(self._wake.wait(), self.resend_s)
@@ -240,8 +403,10 @@ class CorowareSerialSink:
             self._wake.clear()
             if not self.ready or self._newest is None:
                 continue
-            c1, c2 = self._newest
             handed = self._newest_t
+            if time.perf_counter() - handed > stale_after:
+                continue
+            c1, c2 = self._newest
             try:
                 await self._ack(f"mogo 1:{c1} 2:{c2}")
             except SinkFault as f:
@@ -252,26 +417,64 @@ class CorowareSerialSink:
 
     # --- DriveSink -----------------------------------------------------------------
     async def open(self) -> None:
+        """Open, handshake, stop. Every failure is a :class:`DeviceError` naming the field."""
+        ser = open_serial(self.port_name, self.baud)
+        ident = identify(self.port_name, ser.fileno(), self.by_id_dir)
+        self._attach(ser)
         try:
-            self._open_port()
-        except (OSError, serial.SerialException) as e:
-            raise SinkFault("cannot open port", f"{self.port_name}: {e}") from None
-        await self._handshake()
+            fw = await self._start_board(strict=True)
+        except SinkFault as f:
+            self._close_port()
+            raise self._open_error(f) from None
+        self.identity = with_firmware(ident, fw)
+        self.firmware = fw
         self.ready = True
         self._writer = asyncio.ensure_future(self._write_loop())
+        if self.watchdog is not None:
+            self.watchdog.start()
+
+    def _open_error(self, f: SinkFault) -> DeviceError:
+        p = self.port_name
+        if f.kind == "handshake timeout":
+            return DeviceError("drive.port", f"no answer from {p} to the 'fw' handshake ({f})",
+                               "check that the board is powered and cabled and that drive.baud is its rate "
+                               "(default 19200)", usage=False)
+        if f.kind == "handshake":
+            return DeviceError("drive.port", f"{p} is not a Serializer/Element board ({f})",
+                               "point drive.port at the board, and check drive.baud matches its `cfg baud`")
+        if f.kind == "NAK" and self.vpid and "vpid" in str(f):
+            return DeviceError("drive.vpid", f"the board refused 'vpid {self.vpid}'", "give it as p:i:d:loop")
+        return DeviceError("drive.port", f"{p} failed the handshake ({f})", "check the board and its cable",
+                           usage=False)
 
     async def send(self, v: float, omega: float) -> None:
+        self._check_reachable()
+        c1, c2, _ = self.kin.to_channels(v, omega)
+        self._handed(c1, c2)
+
+    def _check_reachable(self) -> None:
         if self._fault is not None:
             raise self._fault
-        c1, c2, _ = self.kin.to_channels(v, omega)
+        if self._unready_since is not None and time.monotonic() - self._unready_since > self.unreachable_timeout:
+            last = self.faults[-1][1] if self.faults else "?"
+            raise SinkFault("unreachable", f"no working link to the board for {self.unreachable_timeout:g} s "
+                                           f"(drive.unreachable_timeout_s; first fault: {last})")
+
+    def _handed(self, c1: int, c2: int) -> None:
         self._newest = (c1, c2)
         self._newest_t = time.perf_counter()
+        if self.watchdog is not None:
+            self.watchdog.feed((c1, c2) != (0, 0))
         self._wake.set()
 
     async def stop(self) -> None:
         self._newest = None
+        if self.watchdog is not None:
+            self.watchdog.feed(False)
         deadline = time.monotonic() + 1.0
         while True:
+            if self._refused is not None:
+                raise SinkFault("stop not confirmed", str(self._refused))
             try:
                 await self._ack("stop")
                 return
@@ -283,14 +486,22 @@ class CorowareSerialSink:
                 await asyncio.sleep(0.02)  # let the reconnect run; bounded by the deadline
 
     async def close(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.close()
         for t in (self._writer, self._recovering):
             if t is not None:
                 t.cancel()
         self._close_port()
 
     def diagnostics(self) -> dict:
-        return {"firmware": self.firmware, "commands": self.commands, "reconnects": self.reconnects,
-                "faults": [k for _, k in self.faults]}
+        out = {"firmware": self.firmware, "commands": self.commands, "reconnects": self.reconnects,
+               "reopens": self.reopens, "faults": [k for _, k in self.faults], "late_replies": self.late_replies,
+               "unsolicited": self.unsolicited}
+        if self.identity is not None:
+            out["device"] = self.identity.describe()
+        if self.watchdog is not None:
+            out["watchdog_stops"] = len(self.watchdog.trips)
+        return out
 
 
 def kinematics(opts: Node) -> Kinematics:
@@ -311,12 +522,25 @@ def kinematics(opts: Node) -> Kinematics:
 
 
 def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
+    p = opts.path
+    port = opts.string("port")
+    baud = check_baud(opts.raw("baud", 19200), f"{p}.baud")
+    # a reply cannot come faster than the wire carries it: the default leaves 3× that, a set value ≥ 1.5×
+    wire = wire_time(MOGO_ROUND_TRIP_CHARS, baud)
+    reply_timeout = opts.number("reply_timeout_s", max(0.1, 3 * wire), gt=0)
+    if reply_timeout < 1.5 * wire:
+        raise ConfigError(f"{p}.reply_timeout_s", f"{reply_timeout:g} s is shorter than a mogo round trip at "
+                                                  f"{baud} baud allows; use at least {1.5 * wire:.3f}")
+    periods = opts.integer("watchdog_periods", 20, ge=0)
     return CorowareSerialSink(
-        port=opts.string("port"),
-        baud=opts.integer("baud", 19200, ge=300),
+        port=port,
+        baud=baud,
         kin=kinematics(opts),
-        reply_timeout_s=opts.number("reply_timeout_s", 0.1, gt=0),
+        reply_timeout_s=reply_timeout,
         resume_after_fault=opts.boolean("resume_after_fault", False),
         vpid=opts.raw("vpid", None),
         resend_s=opts.number("resend_s", 0.1, gt=0),
+        unreachable_timeout_s=opts.number("unreachable_timeout_s", 1.0, gt=0),
+        handshake_timeout_s=opts.number("handshake_timeout_s", max(1.0, 10 * reply_timeout), gt=0),
+        watchdog_s=periods / ctx.loop_rate_hz,
     )

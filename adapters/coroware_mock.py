@@ -8,16 +8,24 @@ the commanded wheel velocities drive :class:`robotd.plant.robot.SimRobot`.
 
 Fault injection (``faults``): ``nak``, ``slow`` (extra delay), ``silent`` (no reply),
 ``garbage``, ``reset`` (banner instead of a reply), ``vanish`` (the pty closes) —
-each applied to the next mogo after it is armed with :meth:`inject`.
+each applied to the next mogo after it is armed with :meth:`inject`. Standing conditions:
+``mute`` (commands are heard and obeyed, nothing is answered: a cut receive wire) and
+``reply_delay_s`` (every reply that much later).
+
+The board's kinematics (``kin``) are its own: give it true wheel sizes, channel map and signs
+different from a config's to see what a mis-configured daemon does, or to calibrate against it.
 """
 
 from __future__ import annotations
 
 import asyncio
 import os
+import threading
 import time
 import tty
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from robotd.plant.robot import SimRobot
 from robotd_adapters.coroware import Kinematics
@@ -27,9 +35,12 @@ VERSION = "Serializer 2.0 (robotd mock)"
 
 
 class MockFirmware:
-    def __init__(self, robot: SimRobot | None, kin: Kinematics, baud: int = 19200, slow_s: float = 0.3):
-        self.robot, self.kin, self.baud = robot, kin, baud
+    def __init__(self, robot: SimRobot | None, kin: Kinematics | None = None, baud: int = 19200,
+                 slow_s: float = 0.3):
+        self.robot, self.kin, self.baud = robot, kin or Kinematics(), baud
         self.slow_s = slow_s
+        self.mute = False
+        self.reply_delay_s = 0.0
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         self.path = os.ttyname(self.slave)
@@ -142,11 +153,37 @@ class MockFirmware:
             delay = self.char_time(len(cmd) + 1 + len(out))
             if fault == "slow":
                 delay += self.slow_s
-            await asyncio.sleep(delay)  # the wire's own pace, not synchronisation
-            if fault == "silent":
+            await asyncio.sleep(delay + self.reply_delay_s)  # the wire's own pace, not synchronisation
+            if fault == "silent" or self.mute:
                 continue
             if fault == "vanish":
                 self._set_wheels(0, 0)
                 self.close()
                 return
             self._write(out)
+
+
+@contextmanager
+def serving_in_thread(fw: MockFirmware) -> Iterator[MockFirmware]:
+    """Run the firmware on an event loop of its own thread: a board that keeps answering while
+    the daemon's event loop is blocked (how the watchdog is tested)."""
+    aio = asyncio.new_event_loop()
+    started = threading.Event()
+
+    def main() -> None:
+        asyncio.set_event_loop(aio)
+        aio.run_until_complete(fw.start())
+        started.set()
+        aio.run_forever()
+
+    t = threading.Thread(target=main, name="mock-firmware", daemon=True)
+    t.start()
+    try:
+        if not started.wait(5.0):
+            raise RuntimeError("mock firmware did not start")
+        yield fw
+    finally:
+        aio.call_soon_threadsafe(fw.close)
+        aio.call_soon_threadsafe(aio.stop)
+        t.join(5.0)
+        aio.close()
