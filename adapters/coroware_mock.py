@@ -175,6 +175,10 @@ def serving_in_thread(fw: MockFirmware) -> Iterator[MockFirmware]:
         aio.run_until_complete(fw.start())
         started.set()
         aio.run_forever()
+        tasks = asyncio.all_tasks(aio)
+        for t in tasks:
+            t.cancel()
+        aio.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
 
     t = threading.Thread(target=main, name="mock-firmware", daemon=True)
     t.start()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -86,12 +87,15 @@ def demo(
     import asyncio
 
     from robotd_adapters.demo import run_demo, write_serial_log
+    from robotd_adapters.serial_port import check_baud
 
     cfg = load_config(config)
     if cfg.start is None:
         raise fail(f"{config}: start: missing (the simulated robot needs a start pose)")
-    if baud < 300:
-        raise fail(f"--baud: expected at least 300, got {baud}")
+    try:
+        check_baud(baud, "--baud")
+    except ConfigError as e:
+        raise fail(str(e)) from None
     progress = ProgressLine(not quiet)
     try:
         from robotd_adapters.vicon_emit import Faults
@@ -121,32 +125,99 @@ def demo(
 @app.command("mock-firmware")
 def mock_firmware(
     baud: Annotated[int, typer.Option(help="Baud rate whose timing the replies follow.")] = 19200,
+    wheel_diameter: Annotated[float, typer.Option(help="True wheel diameter (m).")] = 0.1,
+    ticks_per_rev: Annotated[int, typer.Option(help="True encoder ticks per wheel revolution.")] = 624,
+    pid_period: Annotated[float, typer.Option(help="True velocity-PID loop period (s).")] = 1.0 / 60.0,
+    track_width: Annotated[float, typer.Option(help="True track width (m).")] = 0.3,
+    track_multiplier: Annotated[float, typer.Option(help="True skid multiplier of the track.")] = 1.875,
+    left_channel: Annotated[int, typer.Option(help="Which channel drives the left side (1 or 2; 2 = swapped).")] = 1,
+    sign_1: Annotated[int, typer.Option(help="Sign of channel 1 (+1 or -1).")] = 1,
+    sign_2: Annotated[int, typer.Option(help="Sign of channel 2 (+1 or -1).")] = -1,
+    max_ticks: Annotated[int, typer.Option(help="Largest |mogo value| the board accepts.")] = 127,
+    lag: Annotated[float, typer.Option(help="Actuator lag of the simulated base (s).")] = 0.0,
+    slip: Annotated[float, typer.Option(help="Fraction of the turn rate lost to skid (0..1).")] = 0.0,
+    vicon_to: Annotated[str | None, typer.Option(help="Also stream the simulated robot's pose as Vicon "
+                                                      "datagrams to HOST:PORT (loopback only).")] = None,
+    object_name: Annotated[str, typer.Option("--object", help="Vicon object name.")] = "robot1",
+    start: Annotated[str, typer.Option(help="Start pose of the simulated robot, X,Y,THETA_DEG (m, deg).")] = "0,0,0",
+    rate: Annotated[float, typer.Option(help="Vicon frames per second.")] = 100.0,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Do not echo received commands.")] = False,
 ) -> None:
-    """Serve the mock Serializer/Element firmware on a pseudo-terminal and print its path.
+    """A bring-up mock robot: the Serializer/Element firmware on a pseudo-terminal, driving a
+    simulated base with its own kinematics (defaults = the config defaults), and with --vicon-to
+    its pose streamed as a Vicon Tracker would.
 
-    Point a coroware_serial drive (drive.port) at that path. Ctrl-C to stop; every command
-    received is printed.
+    Prints the pty path on stdout (point drive.port at it); with --vicon-to, point a vicon_udp
+    pose_source's bind at that port. Received commands are echoed on stderr. Ctrl-C or SIGTERM
+    stops it (exit 0).
     """
     import asyncio
+    import math
+    import signal
 
+    from robotd.plant.robot import BaseModel, SimRobot
+    from robotd.runtime.clock import ScaledClock
     from robotd_adapters.coroware import Kinematics
     from robotd_adapters.coroware_mock import MockFirmware
-
-    async def serve() -> None:
-        fw = MockFirmware(None, Kinematics(), baud)
-        await fw.start()
-        typer.echo(fw.path)
-        seen = 0
-        try:
-            while True:
-                await asyncio.sleep(0.2)  # polling the record for display only
-                for _, c in fw.received[seen:]:
-                    typer.echo(f"  ← {c}", err=True)
-                seen = len(fw.received)
-        finally:
-            fw.close()
+    from robotd_adapters.serial_port import check_baud
+    from robotd_adapters.vicon_emit import ViconEmitter
+    from robotd_adapters.vicon_udp import parse_hostport
 
     try:
-        asyncio.run(serve())
-    except KeyboardInterrupt:
-        pass
+        check_baud(baud, "--baud")
+        dest = parse_hostport(vicon_to, "--vicon-to") if vicon_to is not None else None
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    for name, value, ok in (("--wheel-diameter", wheel_diameter, wheel_diameter > 0),
+                            ("--ticks-per-rev", ticks_per_rev, ticks_per_rev >= 1),
+                            ("--pid-period", pid_period, pid_period > 0),
+                            ("--track-width", track_width, track_width > 0),
+                            ("--track-multiplier", track_multiplier, track_multiplier >= 1),
+                            ("--left-channel", left_channel, left_channel in (1, 2)),
+                            ("--sign-1", sign_1, sign_1 in (1, -1)), ("--sign-2", sign_2, sign_2 in (1, -1)),
+                            ("--max-ticks", max_ticks, max_ticks >= 1), ("--lag", lag, lag >= 0),
+                            ("--slip", slip, 0 <= slip < 1), ("--rate", rate, 0 < rate <= 1000)):
+        if not (ok and math.isfinite(value)):
+            raise fail(f"{name}: {value:g} is out of range (see --help)")
+    x, y, th = parse_goal(start)
+    kin = Kinematics(wheel_diameter_m=wheel_diameter, ticks_per_rev=ticks_per_rev, pid_period_s=pid_period,
+                     track_width_m=track_width, track_multiplier=track_multiplier, left_channel=left_channel,
+                     sign_1=sign_1, sign_2=sign_2, max_ticks=max_ticks)
+
+    async def serve() -> None:
+        clock = ScaledClock()
+        robot = SimRobot(clock, x, y, math.radians(th), BaseModel(lag_s=lag, slip=slip))
+        fw = MockFirmware(robot, kin, baud)
+        emitter = None
+        try:
+            if dest is not None:
+                try:
+                    emitter = ViconEmitter(robot.pose, object_name, dest)
+                except ValueError as e:
+                    raise fail(f"--vicon-to: {e}") from None
+            done = asyncio.Event()
+            aio = asyncio.get_running_loop()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                aio.add_signal_handler(sig, done.set)
+            await fw.start()
+            typer.echo(fw.path)
+            sys.stdout.flush()
+            tasks = [asyncio.ensure_future(emitter.run(clock, rate))] if emitter is not None else []
+            seen = 0
+            while not done.is_set():
+                try:
+                    await asyncio.wait_for(done.wait(), 0.2)  # wakes to echo what arrived, for display only
+                except TimeoutError:
+                    pass
+                if not quiet:
+                    for _, c in fw.received[seen:]:
+                        typer.echo(f"  ← {c}", err=True)
+                seen = len(fw.received)
+            for t in tasks:
+                t.cancel()
+        finally:
+            fw.close()
+            if emitter is not None:
+                emitter.close()
+
+    asyncio.run(serve())
