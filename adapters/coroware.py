@@ -301,6 +301,7 @@ class CorowareSerialSink:
                         if strict:
                             raise SinkFault("handshake", f"'fw' was answered {text[:40]!r}")
                         skipped.append(text)
+                        self.late_replies += 1
                         continue
                     break
                 if not strict:

@@ -41,6 +41,7 @@ class MockFirmware:
         self.slow_s = slow_s
         self.mute = False
         self.reply_delay_s = 0.0
+        self.version = VERSION  # the answer to `fw` (another board answers differently)
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         self.path = os.ttyname(self.slave)
@@ -113,7 +114,7 @@ class MockFirmware:
             return ""
         op = words[0]
         if op == "fw":
-            return VERSION
+            return self.version
         if op == "stop":
             self._set_wheels(0, 0)
             return "ACK"
