@@ -18,6 +18,9 @@ from robotd.cli.common import (
     parse_goal,
 )
 from robotd.config.schema import ConfigError
+from robotd_adapters.coroware import Kinematics
+
+_KIN = Kinematics()  # the mock robot's defaults are the config's defaults
 
 
 @app.command("vicon-emit")
@@ -125,15 +128,15 @@ def demo(
 @app.command("mock-firmware")
 def mock_firmware(
     baud: Annotated[int, typer.Option(help="Baud rate whose timing the replies follow.")] = 19200,
-    wheel_diameter: Annotated[float, typer.Option(help="True wheel diameter (m).")] = 0.1,
-    ticks_per_rev: Annotated[int, typer.Option(help="True encoder ticks per wheel revolution.")] = 624,
-    pid_period: Annotated[float, typer.Option(help="True velocity-PID loop period (s).")] = 1.0 / 60.0,
-    track_width: Annotated[float, typer.Option(help="True track width (m).")] = 0.3,
-    track_multiplier: Annotated[float, typer.Option(help="True skid multiplier of the track.")] = 1.875,
-    left_channel: Annotated[int, typer.Option(help="Which channel drives the left side (1 or 2; 2 = swapped).")] = 1,
-    sign_1: Annotated[int, typer.Option(help="Sign of channel 1 (+1 or -1).")] = 1,
-    sign_2: Annotated[int, typer.Option(help="Sign of channel 2 (+1 or -1).")] = -1,
-    max_ticks: Annotated[int, typer.Option(help="Largest |mogo value| the board accepts.")] = 127,
+    wheel_diameter: Annotated[float, typer.Option(help="True wheel diameter (m).")] = _KIN.wheel_diameter_m,
+    ticks_per_rev: Annotated[int, typer.Option(help="True encoder ticks per wheel revolution.")] = _KIN.ticks_per_rev,
+    pid_period: Annotated[float, typer.Option(help="True velocity-PID loop period (s).")] = _KIN.pid_period_s,
+    track_width: Annotated[float, typer.Option(help="True track width (m).")] = _KIN.track_width_m,
+    track_multiplier: Annotated[float, typer.Option(help="True skid multiplier of the track.")] = _KIN.track_multiplier,
+    left_channel: Annotated[int, typer.Option(help="Left side channel (1 or 2; 2 = swapped).")] = _KIN.left_channel,
+    sign_1: Annotated[int, typer.Option(help="Sign of channel 1 (+1 or -1).")] = _KIN.sign_1,
+    sign_2: Annotated[int, typer.Option(help="Sign of channel 2 (+1 or -1).")] = _KIN.sign_2,
+    max_ticks: Annotated[int, typer.Option(help="Largest |mogo value| the board accepts.")] = _KIN.max_ticks,
     lag: Annotated[float, typer.Option(help="Actuator lag of the simulated base (s).")] = 0.0,
     slip: Annotated[float, typer.Option(help="Fraction of the turn rate lost to skid (0..1).")] = 0.0,
     vicon_to: Annotated[str | None, typer.Option(help="Also stream the simulated robot's pose as Vicon "
@@ -147,9 +150,8 @@ def mock_firmware(
     simulated base with its own kinematics (defaults = the config defaults), and with --vicon-to
     its pose streamed as a Vicon Tracker would.
 
-    Prints the pty path on stdout (point drive.port at it); with --vicon-to, point a vicon_udp
-    pose_source's bind at that port. Received commands are echoed on stderr. Ctrl-C or SIGTERM
-    stops it (exit 0).
+    Prints the pty path on stdout (point drive.port at it); with --vicon-to, point a vicon_udp pose_source's
+    bind at that port. Received commands are echoed on stderr. Ctrl-C or SIGTERM stops it (exit 0).
     """
     import asyncio
     import math
@@ -157,7 +159,6 @@ def mock_firmware(
 
     from robotd.plant.robot import BaseModel, SimRobot
     from robotd.runtime.clock import ScaledClock
-    from robotd_adapters.coroware import Kinematics
     from robotd_adapters.coroware_mock import MockFirmware
     from robotd_adapters.serial_port import check_baud
     from robotd_adapters.vicon_emit import ViconEmitter
@@ -179,7 +180,10 @@ def mock_firmware(
                             ("--slip", slip, 0 <= slip < 1), ("--rate", rate, 0 < rate <= 1000)):
         if not (ok and math.isfinite(value)):
             raise fail(f"{name}: {value:g} is out of range (see --help)")
-    x, y, th = parse_goal(start)
+    try:
+        x, y, th = (float(v) for v in start.split(","))
+    except ValueError:
+        raise fail(f"--start: expected X,Y,THETA_DEG (e.g. 0.5,0.7,-90), got {start!r}") from None
     kin = Kinematics(wheel_diameter_m=wheel_diameter, ticks_per_rev=ticks_per_rev, pid_period_s=pid_period,
                      track_width_m=track_width, track_multiplier=track_multiplier, left_channel=left_channel,
                      sign_1=sign_1, sign_2=sign_2, max_ticks=max_ticks)
