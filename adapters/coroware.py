@@ -1,16 +1,22 @@
 """``coroware_serial`` drive sink: the Serializer/Element ASCII protocol of CoroWare's
-CoroBot bases (spec/protocols.md).
+CoroBot bases (spec/protocols.md). User documentation: docs/serial.md.
 
 Framing: a command is a line ending in ``\\r``; a reply is complete when the prompt
 ``\\r\\n>`` arrives. One command is in flight at a time; while the line is busy the
-newest (v, ω) replaces any older one waiting. A reply timeout, ``NAK``, garbage or an
-unexpected banner (the board reset) is a fault: the sink tries to stop the wheels,
-records the fault with its kind, reconnects with backoff, and — unless the config
-allows resuming — makes the next ``send`` raise so the mission ends.
+newest (v, ω) replaces any older one waiting. Replies carry no id, so they are matched by
+count (the board answers each command once, in order): a reply to a command we gave up on is
+discarded, never taken for the next one; after any fault the line is re-synchronised with
+``fw`` before it is trusted again.
 
-*Unverified*, so configurable: which channel is the left side and each channel's
-sign; the board has no command timeout of its own (we assume none: the host re-sends
-and stops).
+A reply timeout, ``NAK``, garbage or an unexpected banner (the board reset) is a fault: the
+sink tries to stop the wheels, records the fault with its kind, re-synchronises (re-opening the
+port only if it was lost, and only if it is still the same device: see serial_port.py) and —
+unless the config allows resuming — makes the next ``send`` raise so the mission ends. With
+resuming, a board unreachable for ``unreachable_timeout_s`` ends the mission too.
+
+*Unverified*, so configurable: which channel is the left side and each channel's sign; the
+board has no command timeout of its own (we assume none: the host re-sends, stops, and runs a
+watchdog thread that sends ``stop`` when the loop goes quiet).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import select
 import termios
 import threading
 import time
@@ -196,7 +203,9 @@ class CorowareSerialSink:
             self._lost(str(e))
             return
         if not data:
-            self._lost("end of file")
+            # with VMIN=0 a tty read of nothing returns b"" too: only a hang-up is the end
+            if self._hung_up():
+                self._lost("hung up")
             return
         self._buf += data
         while True:
@@ -209,6 +218,11 @@ class CorowareSerialSink:
         if len(self._buf) > 512:  # a reply that never ends in a prompt is garbage, not a reply
             self._buf.clear()
             self._fail_pending(SinkFault("garbage", "no prompt in 512 bytes"))
+
+    def _hung_up(self) -> bool:
+        p = select.poll()
+        p.register(self.ser.fileno(), select.POLLIN)
+        return any(ev & (select.POLLHUP | select.POLLERR | select.POLLNVAL) for _, ev in p.poll(0))
 
     def _lost(self, why: str) -> None:
         # a hung-up tty stays readable forever: stop watching it before anything else
@@ -251,10 +265,16 @@ class CorowareSerialSink:
             try:
                 self._reply_n = self._write(line)
                 self.commands += 1
-                text = await asyncio.wait_for(fut, self.reply_timeout)
-            except TimeoutError:
-                ms = self.reply_timeout * 1000
-                raise SinkFault("reply timeout", f"{line!r} got no prompt in {ms:.0f} ms") from None
+                await asyncio.wait({fut}, timeout=self.reply_timeout)
+                if not fut.done() and self.ser is not None and not self._port_lost \
+                        and select.select([self.ser.fileno()], [], [], 0)[0]:
+                    # the reply may be waiting unread: after a freeze (SIGSTOP, swap) the timer and
+                    # the readable fd come due together, and the answer must win
+                    self._readable()
+                if not fut.done():
+                    ms = self.reply_timeout * 1000
+                    raise SinkFault("reply timeout", f"{line!r} got no prompt in {ms:.0f} ms")
+                text = fut.result()
             finally:
                 self._reply = None
             return text.decode("ascii", "replace")

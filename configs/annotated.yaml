@@ -109,7 +109,12 @@ drive:                # `robotd run`: which installed drive sink, and its option
 #   type: coroware_serial
 #   port: /dev/ttyUSB0         # required; `robotd mock-firmware` prints a pty path to try it
 #   baud: 19200                # the board's default; a mogo round trip is ~13 ms at 19200
-#   reply_timeout_s: 0.1       # no prompt by then: fault
+#                              # standard rates only: 2400, 4800, 9600, 19200, 38400, 57600, 115200
+#   reply_timeout_s: 0.1       # no prompt by then: fault (default max(0.1 s, 3× a mogo round trip at baud))
+#   handshake_timeout_s: 1.0   # the `fw` handshake at open and after a fault (default max(1 s, 10× reply_timeout_s))
+#   unreachable_timeout_s: 1.0 # with resume_after_fault: no working link for this long ends the mission (fault)
+#   watchdog_periods: 20       # a thread sends `stop` if the loop hands over no command for this many loop
+#                              # periods while the wheels may move (0 = off); see docs/serial.md
 #   resend_s: 0.1              # re-send the current command this often (the board has no timeout)
 #   resume_after_fault: false  # true: after a fault and reconnect, keep driving the mission
 #   vpid: "2:0:5:45"           # optional: set velocity PID p:i:d:loop at the handshake

@@ -144,3 +144,36 @@ def test_a_frozen_board_sigstop_sigcont_confuses_no_reply(tmp_path, mock_robot, 
     else:
         assert s["reason"] == "fault" and "reply timeout" in s["detail"] and run.returncode == 1, s
     assert s["stopped"], s  # the board answered the final stop once it thawed
+
+
+def test_a_frozen_daemon_sigstop_sigcont_confuses_no_reply(tmp_path, mock_robot):
+    # the whole daemon is frozen (every thread): the board keeps the last mogo meanwhile. On thaw
+    # the answers already waiting are taken for what they answer (not a reply timeout) and the
+    # mission carries on (stale pose → hold → resume) to arrival.
+    udp = free_udp_port()
+    robot = mock_robot("--vicon-to", f"127.0.0.1:{udp}", "--object", "sim1", "--start", S1_START)
+    cfg = hil_config(tmp_path, robot.path, udp)
+    run = subprocess.Popen([*CLI, "run", str(cfg), "--json", "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    try:
+        assert robot.wait_heard(lambda h: sum(c.startswith("mogo") for c in h) >= 20, 30), robot.heard[-5:]
+        os.kill(run.pid, signal.SIGSTOP)
+        threading.Event().wait(0.3)  # how long the daemon is frozen: the fault itself, not a sync
+        n = len(robot.heard)
+        os.kill(run.pid, signal.SIGCONT)
+        out, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            run.send_signal(signal.SIGCONT)
+            run.kill()
+            run.wait(10)
+    s = json.loads(out)
+    d = s["drive"]
+    assert s["arrived"] and run.returncode == 0 and s["stopped"], (s.get("detail"), d)
+    assert d["faults"] == [] and d["unsolicited"] == 0, d  # every answer taken for what it answers
+    # on thaw the watchdog thread and the event loop race: if the watchdog runs first (it saw the
+    # silence) its stop is among the first commands after the thaw, and its answer is discarded
+    assert d["watchdog_stops"] in (0, 1), d
+    if d["watchdog_stops"]:
+        assert robot.wait_heard(lambda h: "stop" in h[n:n + 3], 5), robot.heard[n:n + 3]
+        assert d["late_replies"] >= 1
