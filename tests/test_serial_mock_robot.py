@@ -177,3 +177,15 @@ def test_a_frozen_daemon_sigstop_sigcont_confuses_no_reply(tmp_path, mock_robot)
     if d["watchdog_stops"]:
         assert robot.wait_heard(lambda h: "stop" in h[n:n + 3], 5), robot.heard[n:n + 3]
         assert d["late_replies"] >= 1
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--vicon-to", "10.1.2.3:51001"], "--vicon-to: refusing to send to 10.1.2.3"),
+    (["--baud", "1234"], "--baud: 1234 is not a standard baud rate"),
+    (["--left-channel", "3"], "--left-channel"),
+    (["--start", "1,2"], "--start"),
+])
+def test_mock_firmware_refuses_bad_options_in_one_line(args, field):
+    r = robotd("mock-firmware", *args, timeout=30)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr
+    assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(f"robotd: error: {field}"), r.stderr
