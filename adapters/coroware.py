@@ -469,29 +469,29 @@ class CorowareSerialSink:
                            usage=False)
 
     async def send(self, v: float, omega: float) -> None:
-        self._check_reachable()
-        c1, c2, _ = self.kin.to_channels(v, omega)
-        self._handed(c1, c2)
-
-    def _check_reachable(self) -> None:
+        self._raise_if_unreachable()
         if self._fault is not None:
             raise self._fault
-        if self._unready_since is not None and time.monotonic() - self._unready_since > self.unreachable_timeout:
-            last = self.faults[-1][1] if self.faults else "?"
-            raise SinkFault("unreachable", f"no working link to the board for {self.unreachable_timeout:g} s "
-                                           f"(drive.unreachable_timeout_s; first fault: {last})")
-
-    def _handed(self, c1: int, c2: int) -> None:
+        c1, c2, _ = self.kin.to_channels(v, omega)
         self._newest = (c1, c2)
         self._newest_t = time.perf_counter()
-        if self.watchdog is not None:
-            self.watchdog.feed((c1, c2) != (0, 0))
         self._wake.set()
+        self._feed_watchdog()
+
+    def _raise_if_unreachable(self) -> None:
+        since = self._unready_since
+        if self._fault is None and since is not None and time.monotonic() - since > self.unreachable_timeout:
+            last = self.faults[-1][1] if self.faults else "?"
+            raise SinkFault("unreachable", f"no working link to the board for {self.unreachable_timeout:g} s "
+                                           f"(drive.unreachable_timeout_s; last fault: {last})")
+
+    def _feed_watchdog(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.feed(self._newest is not None and any(self._newest))
 
     async def stop(self) -> None:
         self._newest = None
-        if self.watchdog is not None:
-            self.watchdog.feed(False)
+        self._feed_watchdog()
         deadline = time.monotonic() + 1.0
         while True:
             if self._refused is not None:
