@@ -178,6 +178,8 @@ class CorowareSerialSink:
                 raise SinkFault("port lost", "not open")
             try:
                 n = os.write(self.ser.fileno(), data)
+            except BlockingIOError:
+                raise SinkFault("write blocked", f"{line!r}: the output buffer is full") from None
             except OSError as e:
                 raise SinkFault("port lost", str(e)) from None
             if n != len(data):  # the driver's buffer is full: the board is not reading
