@@ -256,3 +256,34 @@ def test_no_watchdog_trip_and_no_late_reply_in_a_normal_mission():
     s = loop.summary()
     assert s["arrived"] and s["drive"]["watchdog_stops"] == 0
     assert s["drive"]["late_replies"] == 0 and s["drive"]["unsolicited"] == 0
+
+
+def test_identity_follows_the_by_id_name_when_udev_gave_one(tmp_path):
+    from robotd_adapters.serial_port import different_device, identify
+
+    by_id = tmp_path / "by-id"
+    by_id.mkdir()
+    fds = [os.openpty() for _ in range(2)]
+    try:
+        (a_path, b_path) = (os.ttyname(s) for _, s in fds)
+        (a_fd, b_fd) = (s for _, s in fds)
+        link = by_id / "usb-FTDI_FT232R_A1B2C3-if00-port0"
+        link.symlink_to(a_path)
+        old = identify(a_path, a_fd, by_id)
+        assert old.by_id == str(link) and old.path == a_path
+        # the same adapter replugged comes back under another number: its by-id name follows it
+        link.unlink()
+        link.symlink_to(b_path)
+        assert different_device(old, identify(b_path, b_fd, by_id)) is None
+        # another adapter at the old number: the name no longer leads there
+        link.unlink()
+        (by_id / "usb-Prolific_PL2303_ZZ-if00").symlink_to(a_path)
+        why = different_device(old, identify(a_path, a_fd, by_id))
+        assert why is not None and "no longer" in why and "Prolific" in why, why
+        # no by-id name at all: the node itself must match
+        plain = identify(a_path, a_fd, tmp_path / "none")
+        assert plain.by_id is None and different_device(plain, identify(b_path, b_fd, tmp_path / "none"))
+    finally:
+        for m, s in fds:
+            os.close(m)
+            os.close(s)
