@@ -275,7 +275,7 @@ class CorowareSerialSink:
                     self._readable()
                 if not fut.done():
                     ms = self.reply_timeout * 1000
-                    raise SinkFault("reply timeout", f"{line!r} got no prompt in {ms:.0f} ms")
+                    raise SinkFault("reply timeout", f"{line!r} got no prompt in {ms:.0f} ms (drive.reply_timeout_s)")
                 text = fut.result()
             finally:
                 self._reply = None

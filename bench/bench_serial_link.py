@@ -4,8 +4,8 @@
 
 - watchdog: the event loop is blocked right after a moving command; time from that command being
   handed over to the board hearing `stop` (the board runs on its own thread).
-- cut link: the board stops answering mid-mission (resume_after_fault on); time from the cut to
-  the mission ending `fault` (reply timeout + drive.unreachable_timeout_s + one tick).
+- cut link: the board stops answering mid-mission; time from the cut to the mission ending
+  `fault`: reply timeout + one tick, and with resume_after_fault + drive.unreachable_timeout_s.
 - different device: the board's pty closes and another process's pty takes its number; time from
   the close to the sink refusing it, and the bytes that reached the other board (must be 0).
 """
@@ -53,9 +53,9 @@ def watchdog_latency(watchdog_s: float) -> float:
         return asyncio.run(main())
 
 
-def cut_to_fault(unreachable_s: float) -> float:
+def cut_to_fault(unreachable_s: float, resume: bool = True) -> float:
     cfg = config.load(ROOT / "configs" / "sim.yaml")
-    cfg = replace(cfg, drive={"type": "coroware_serial", "resume_after_fault": True,
+    cfg = replace(cfg, drive={"type": "coroware_serial", "resume_after_fault": resume,
                               "unreachable_timeout_s": unreachable_s})
     marks: dict[str, float] = {}
 
@@ -113,8 +113,10 @@ def main() -> None:
     a = ap.parse_args()
     print(f"watchdog ({a.watchdog_s:g} s bound), command → board hears stop: "
           f"{pct([watchdog_latency(a.watchdog_s) for _ in range(a.repeats)])}")
-    print(f"cut link → mission fault (unreachable_timeout_s {a.unreachable_s:g}): "
-          f"{pct([cut_to_fault(a.unreachable_s) for _ in range(max(1, a.repeats // 5))])}")
+    n = max(1, a.repeats // 5)
+    print(f"cut link → mission fault, resume_after_fault (unreachable_timeout_s {a.unreachable_s:g}): "
+          f"{pct([cut_to_fault(a.unreachable_s) for _ in range(n)])}")
+    print(f"cut link → mission fault, no resume: {pct([cut_to_fault(a.unreachable_s, False) for _ in range(n)])}")
     runs = [refuse_reused_pty() for _ in range(a.repeats)]
     print(f"reused pty → refused: {pct([t for t, _ in runs])}; commands the other board received: "
           f"{sum(n for _, n in runs)}")

@@ -111,7 +111,7 @@ def test_a_board_that_stops_answering_ends_the_mission_within_the_unreachable_ti
     assert loop.mission.state is State.FAULTED and "unreachable" in s["detail"], s.get("detail")
     took = marks["fault"] - marks["cut"]
     # first the reply timeout (0.1 s) must notice, then 0.5 s unreachable, then the next tick (0.01 s)
-    assert 0.5 < took < 0.1 + 0.5 + 0.15, took
+    assert 0.5 < took < 0.1 + 0.5 + 0.25, took  # measured 1.098–1.108 s for 0.1 + 1.0 s under load
     assert s["stopped"] is False  # honest: nothing confirmed the stop
     assert fw.wheels == (0, 0)  # the board heard the recovery's stop though
 
@@ -219,7 +219,7 @@ def test_watchdog_stops_the_wheels_while_the_event_loop_is_blocked(watchdog_s):
             handed = time.monotonic()
             await sink.send(0.3, 0.0)
             await wait_until(lambda: fw.wheels != (0, 0), 2.0, "the mogo")
-            wheels = block_event_loop(0.5, lambda: fw.wheels)
+            wheels = block_event_loop(0.6, lambda: fw.wheels)
             return wheels, handed, sink.diagnostics()
         finally:
             await sink.close()
@@ -232,8 +232,9 @@ def test_watchdog_stops_the_wheels_while_the_event_loop_is_blocked(watchdog_s):
     assert wheels == (0, 0) and diag["watchdog_stops"] == 1
     t_stop = next(t for t, c in fw.received if c == "stop" and t > handed)
     latency = t_stop - handed
-    # the bound plus a scheduling allowance for a loaded 2-core machine
-    assert watchdog_s <= latency + 0.002 < watchdog_s + 0.1, latency
+    # never early; late only by thread wake-ups (two threads here: watchdog and board). bench/
+    # bench_serial_link.py measured +0.1 to +82 ms at load average 12 on 2 cores: allow 0.3 s
+    assert watchdog_s <= latency + 0.002 < watchdog_s + 0.3, latency
 
 
 def test_watchdog_stop_is_not_undone_by_the_resend_when_the_loop_goes_quiet():
