@@ -92,7 +92,10 @@ def test_silent_device_is_a_handshake_timeout(tmp_path):
 def test_device_answering_nak_fails_the_handshake(tmp_path):
     fw = NakBoard(None)
     with serving_in_thread(fw):
-        check_failure(write_config(tmp_path, port=fw.path), "drive.port", 2, "is not a Serializer/Element board")
+        # the NAK fails the handshake at once; the long timeout only keeps a stalled, loaded machine
+        # from turning a slow NAK into a handshake timeout
+        cfg = write_config(tmp_path, port=fw.path, handshake_timeout_s=10.0)
+        check_failure(cfg, "drive.port", 2, "is not a Serializer/Element board")
     assert fw.commands == ["fw", "fw"]  # one handshake per run, nothing after it
 
 
