@@ -3,7 +3,8 @@
 # Unknown fields are errors (they are usually typos), reported with their path.
 
 robot:
-  id: robot1          # names logs and (later) the Zenoh key space robotd/<id>/...
+  id: robot1          # names logs, the Zenoh key space robotd/<id>/... and the Zenoh user robot-<id>;
+                      # 1-64 letters, digits, _ or -, starting with a letter or digit
   radius: 0.0         # m; grows every obstacle and shrinks the room (configuration
                       # space) for the field, the validity checks and the clearance
 
@@ -123,13 +124,19 @@ drive:                # `robotd run`: which installed drive sink, and its option
 #   sign_2: -1
 #   max_ticks: 127             # board limit on |mogo value|; saturation keeps the curvature
 
-telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`)
+telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`); threat model: docs/security.md
   enabled: true
-  mode: peer          # peer | client | router (Zenoh session mode)
-  listen: [tcp/127.0.0.1:7447]   # loopback by default; the local CLI connects here unconfigured
+  mode: peer          # peer | client | router (Zenoh session mode); on a lab network: client of the router
+  listen: [tcp/127.0.0.1:7447]   # loopback by default; the local CLI connects here unconfigured.
+  #                   # [] is refused (Zenoh would listen on every interface); mode: client listens
+  #                   # nowhere unless given endpoints here
   connect: []         # e.g. [tcp/127.0.0.1:7447] to join a router (a fleet, a ground station)
-  # zenoh_config: zenoh/robot.json5  # a Zenoh JSON5 file loaded first: credentials, TLS,
+  allow_network: false  # endpoints off this machine (listen or connect) are refused unless true;
+  #                   # then zenoh_config must authenticate: credentials to connect, a users file and an
+  #                   # access_control list to listen, and no shipped "change-me" password
+  # zenoh_config: zenoh/robot-r1.json5  # a Zenoh JSON5 file loaded first: credentials, TLS,
   #                                   # access control (see configs/zenoh/). Relative to this file.
+  #                                   # A robot-<id> login must match robot.id.
   record: true        # embedded recorder: this robot's key space → <log_dir>/<robot>-<UTC>.mcap
   log_dir: logs
   queue_size: 10000   # recorder queue; what does not fit is dropped and counted (diagnostics)

@@ -7,6 +7,7 @@ as one line and exits 2.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from robotd.control.shapes import Circle, Shape, Superellipse
 from robotd.control.world import Pose, World
 from robotd.runtime.loop import LoopParams
 from robotd.runtime.outliers import GateParams
+from robotd.telemetry import bus
 from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
 
 
@@ -83,6 +85,65 @@ def _shape(n: Node, what: str) -> Shape:
     return shape
 
 
+ROBOT_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+
+
+def _robot_id(robot: Node) -> str:
+    """robot.id names a Zenoh key chunk (robotd/<id>/...), a log file and a Zenoh user (robot-<id>):
+    only what all three accept — letters, digits, _ and -, starting with a letter or digit, ≤ 64."""
+    rid = robot.string("id", "robot1")
+    if not ROBOT_ID.fullmatch(rid):
+        shown = rid if len(rid) <= 40 else rid[:40] + f"… ({len(rid)} characters)"
+        raise ConfigError("robot.id", f"{shown!r} is not a valid robot id: use 1-64 letters, digits, _ or -, "
+                                      "starting with a letter or digit (e.g. r1, lab-bot_2)")
+    return rid
+
+
+def _telemetry(tn: Node, path: str, robot_id: str) -> BusSettings:
+    mode = tn.string("mode", "peer", choices=("peer", "client", "router"))
+    endpoints = {}
+    # a client only reaches out to its router: by default it listens nowhere
+    for k, dflt in (("listen", [] if mode == "client" else [DEFAULT_ENDPOINT]), ("connect", [])):
+        v = tn.raw(k, dflt)
+        if not isinstance(v, list) or not all(isinstance(e, str) and "/" in e for e in v):
+            raise ConfigError(f"telemetry.{k}", f"expected a list of Zenoh endpoints (tcp/127.0.0.1:7447), got {v!r}")
+        endpoints[k] = tuple(v)
+    if tn.has("listen") and not endpoints["listen"]:
+        raise ConfigError("telemetry.listen", "is empty, and Zenoh would then listen on every interface; give a "
+                                              "loopback endpoint (tcp/127.0.0.1:7447, or tcp/127.0.0.1:0 for any "
+                                              "free port), or use mode: client to listen nowhere")
+    zconf = tn.raw("zenoh_config", None)
+    if zconf is not None:
+        zp = Path(str(zconf))
+        if not zp.is_absolute():
+            zp = Path(path).parent / zp
+        if not zp.is_file():
+            raise ConfigError("telemetry.zenoh_config", f"file not found: {zp}")
+        zconf = str(zp)
+    settings = BusSettings(
+        enabled=tn.boolean("enabled", True),
+        mode=mode,
+        listen=endpoints["listen"],
+        connect=endpoints["connect"],
+        zenoh_config=zconf,
+        record=tn.boolean("record", True),
+        log_dir=tn.string("log_dir", "logs"),
+        queue_size=tn.integer("queue_size", 10000, ge=10),
+        allow_network=tn.boolean("allow_network", False),
+    )
+    tn.done()
+    problem = bus.exposure_problem(settings)
+    if problem is not None:
+        raise ConfigError(f"telemetry.{problem[0]}", problem[1])
+    if zconf is not None:
+        user = bus.credentials(bus.zenoh_config(settings)).get("user") or ""
+        if user.startswith("robot-") and user != f"robot-{robot_id}":
+            raise ConfigError("telemetry.zenoh_config", f"logs in as {user!r} but robot.id is {robot_id!r}: the "
+                                                        "router would drop everything this daemon publishes; use "
+                                                        f"the credentials of robot-{robot_id}")
+    return settings
+
+
 def _lambda_setting(f: Node) -> float | None:
     v = f.raw("lambda", "auto")
     if v == "auto":
@@ -103,7 +164,7 @@ def resolve_lambda(world: World, goal: Pose, kappa: float, setting: float | None
 def parse(data: Any, path: str = "<config>") -> Config:
     top = Node(data, "")
     robot = top.section("robot")
-    robot_id = robot.string("id", "robot1")
+    robot_id = _robot_id(robot)
     radius = robot.number("radius", 0.0, ge=0)
     robot.done()
 
@@ -179,32 +240,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
     if not og.boolean("enabled", True):
         gate = None
     og.done()
-    tn = top.section("telemetry")
-    endpoints = {}
-    for k, dflt in (("listen", [DEFAULT_ENDPOINT]), ("connect", [])):
-        v = tn.raw(k, dflt)
-        if not isinstance(v, list) or not all(isinstance(e, str) and "/" in e for e in v):
-            raise ConfigError(f"telemetry.{k}", f"expected a list of Zenoh endpoints (tcp/127.0.0.1:7447), got {v!r}")
-        endpoints[k] = tuple(v)
-    zconf = tn.raw("zenoh_config", None)
-    if zconf is not None:
-        zp = Path(str(zconf))
-        if not zp.is_absolute():
-            zp = Path(path).parent / zp
-        if not zp.is_file():
-            raise ConfigError("telemetry.zenoh_config", f"file not found: {zp}")
-        zconf = str(zp)
-    telemetry = BusSettings(
-        enabled=tn.boolean("enabled", True),
-        mode=tn.string("mode", "peer", choices=("peer", "client", "router")),
-        listen=endpoints["listen"],
-        connect=endpoints["connect"],
-        zenoh_config=zconf,
-        record=tn.boolean("record", True),
-        log_dir=tn.string("log_dir", "logs"),
-        queue_size=tn.integer("queue_size", 10000, ge=10),
-    )
-    tn.done()
+    telemetry = _telemetry(top.section("telemetry"), path, robot_id)
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)

@@ -1,14 +1,19 @@
 """`robotd serve`: a daemon that waits for missions over Zenoh.
 
-Queryables under ``robotd/<robot_id>/mission/``:
+Three queryables, each on its exact key ``robotd/<robot_id>/mission/<op>``:
 
-- ``start`` — payload ``{"goal": [x, y, theta_deg]}``; refused (never moving the robot)
-  when malformed, when the goal is not in free space, or while a mission runs;
+- ``start`` — payload ``{"robot": "<robot_id>", "goal": [x, y, theta_deg]}``; refused (never moving
+  the robot) when malformed, addressed to another robot, when the goal is not in free space, or
+  while a mission runs;
 - ``abort`` — stops the running mission (wheels stopped and confirmed);
-- ``status`` — ``{"robot", "state", "goal", "missions", "last": <summary>}``.
+- ``status`` — ``{"robot", "state", "goal", "missions", "last": <summary>, "refusals", "refused"}``.
 
-Replies are JSON; refusals come back as Zenoh error replies carrying
-``{"error": "..."}``. Every refusal is also published on ``diagnostics``.
+A query whose selector is not exactly one of these keys (``robotd/*/mission/start``,
+``robotd/r1/mission/*``…) reaches a queryable because its key intersects it; it is refused, so one
+query can never command a fleet. Requests are bounded and parsed strictly (robotd/runtime/requests.py).
+
+Replies are JSON; refusals come back as Zenoh error replies carrying ``{"error": "..."}``. Every
+refusal is counted by reason and published on ``diagnostics``.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import math
 import signal
 import time
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 from robotd.config import Config
@@ -26,6 +32,8 @@ from robotd.config import loader as config_mod
 from robotd.config.schema import ConfigError
 from robotd.control.world import Pose
 from robotd.runtime import assemble as runtime
+from robotd.runtime import requests
+from robotd.runtime.requests import RequestError
 from robotd.telemetry.bus import PREFIX, Bus, open_session
 from robotd.telemetry.recorder import Recorder
 from robotd.telemetry.stages import StageTelemetry
@@ -42,55 +50,63 @@ class Server:
         self.goal: Pose | None = None
         self.aio: asyncio.AbstractEventLoop | None = None
         self.bus: Bus | None = None
-        self.refusals = 0
+        self.refused: dict[str, int] = {}  # refusals by reason: wildcard, wrong_robot, malformed, busy, ...
+
+    @property
+    def refusals(self) -> int:
+        return sum(self.refused.values())
+
+    def mission_key(self, op: str) -> str:
+        return f"{PREFIX}/{self.cfg.robot_id}/mission/{op}"
 
     # --- queries arrive on Zenoh threads: hand them to the event loop ------------
-    def _on_query(self, query) -> None:  # noqa: ANN001
-        op = str(query.key_expr).rsplit("/", 1)[-1]
+    def _on_query(self, op: str, query) -> None:  # noqa: ANN001
+        asked = str(query.key_expr)
         payload = query.payload.to_bytes() if query.payload is not None else b""
-        fut = asyncio.run_coroutine_threadsafe(self._handle(op, payload), self.aio)
+        fut = asyncio.run_coroutine_threadsafe(self._handle(op, asked, payload), self.aio)
         try:
-            ok, body = fut.result(timeout=5)
+            ok, body = fut.result(timeout=20 if op == "abort" else 5)
         except Exception as e:  # noqa: BLE001 — reported to the asker, never raised on Zenoh's thread
-            ok, body = False, {"error": f"internal error: {e}"}
+            ok, body = False, {"error": f"internal error: {type(e).__name__}"}
         if ok:
-            query.reply(query.key_expr, json.dumps(body))
+            query.reply(self.mission_key(op), json.dumps(body))
         else:
             query.reply_err(json.dumps(body))
 
-    async def _handle(self, op: str, payload: bytes) -> tuple[bool, dict]:
-        if op == "status":
-            return True, self.status()
-        if op == "abort":
-            if self.current is None:
-                return self._refuse("abort", "no mission is running")
-            self.current.request_stop("aborted", "abort requested over Zenoh")
-            await asyncio.wait_for(asyncio.shield(self.loop_task), 10)
-            return True, {"aborted": True, "last": self.last}
-        if op == "start":
-            return await self._start(payload)
-        return self._refuse(op, f"unknown mission operation {op!r} (start, abort, status)")
-
-    def _refuse(self, op: str, why: str) -> tuple[bool, dict]:
-        self.refusals += 1
-        if self.bus is not None:
-            self.bus.publish("diagnostics", {"t": time.monotonic(), "event": f"mission {op} refused: {why}"})
-        return False, {"error": why}
-
-    async def _start(self, payload: bytes) -> tuple[bool, dict]:
+    async def _handle(self, op: str, asked: str, payload: bytes) -> tuple[bool, dict]:
+        if asked != self.mission_key(op):  # a wildcard selector that happens to include our key
+            return self._refuse(op, "wildcard", f"refused {asked[:200]!r}: mission queries must name exactly "
+                                                f"{self.mission_key(op)} (no wildcards)")
         try:
-            req = json.loads(payload or b"{}")
-            x, y, th = (float(v) for v in req["goal"])
-            if not all(math.isfinite(v) for v in (x, y, th)):
-                raise ValueError
-        except (ValueError, TypeError, KeyError, json.JSONDecodeError):
-            return self._refuse("start", 'malformed request: expected {"goal": [x, y, theta_deg]}')
+            if op == "status":
+                requests.parse_status(payload)
+                return True, self.status()
+            if op == "abort":
+                requests.parse_abort(payload, self.cfg.robot_id)
+                if self.current is None:
+                    return self._refuse("abort", "no_mission", "no mission is running")
+                self.current.request_stop("aborted", "abort requested over Zenoh")
+                await asyncio.wait_for(asyncio.shield(self.loop_task), 10)
+                return True, {"aborted": True, "last": self.last}
+            return await self._start(requests.parse_start(payload, self.cfg.robot_id))
+        except RequestError as e:
+            return self._refuse(op, e.reason, str(e))
+
+    def _refuse(self, op: str, reason: str, why: str) -> tuple[bool, dict]:
+        self.refused[reason] = self.refused.get(reason, 0) + 1
+        if self.bus is not None:
+            self.bus.publish("diagnostics", {"t": time.monotonic(), "event": f"mission {op} refused ({reason}): {why}",
+                                             "counters": {"mission_refused": dict(self.refused)}})
+        return False, {"error": why, "reason": reason}
+
+    async def _start(self, goal: tuple[float, float, float]) -> tuple[bool, dict]:
+        x, y, th = goal
         if self.current is not None:
-            return self._refuse("start", "a mission is running; abort it first")
+            return self._refuse("start", "busy", "a mission is running; abort it first")
         try:
             cfg = config_mod.with_goal(self.cfg, Pose.from_deg(x, y, th), "goal")
         except ConfigError as e:
-            return self._refuse("start", str(e))
+            return self._refuse("start", "invalid_goal", str(e))
         if self.shared.get("sim_robot") is not None:  # start from where the simulated robot is now
             r = self.shared["sim_robot"]
             cfg = replace(cfg, start=Pose(*r.pose()))
@@ -108,12 +124,14 @@ class Server:
         finally:
             self.last = loop.summary()
             self.current = None
+            if self.bus is not None:  # waiting clients learn the outcome now, not at the next heartbeat
+                self.bus.publish("status", self.status())
 
     def status(self) -> dict:
         state = self.current.mission.state.value if self.current is not None else "idle"
         goal = [self.goal.x, self.goal.y, math.degrees(self.goal.theta)] if self.goal else None
         return {"robot": self.cfg.robot_id, "state": state, "goal": goal, "missions": self.missions,
-                "last": self.last, "refusals": self.refusals}
+                "last": self.last, "refusals": self.refusals, "refused": dict(self.refused)}
 
     # --- lifetime ------------------------------------------------------------------
     async def serve(self, ready=None) -> int:  # noqa: ANN001
@@ -126,7 +144,8 @@ class Server:
             name = f"{self.cfg.robot_id}-serve-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
             rec = Recorder(session, f"{PREFIX}/{self.cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
                            metadata=runtime.log_metadata(self.cfg)).start()
-        qb = session.declare_queryable(f"{PREFIX}/{self.cfg.robot_id}/mission/*", self._on_query)
+        qbs = [session.declare_queryable(self.mission_key(op), partial(self._on_query, op))
+               for op in ("start", "abort", "status")]
         stop = asyncio.Event()
         got: list[int] = []
 
@@ -149,7 +168,8 @@ class Server:
             if self.current is not None:
                 self.current.request_stop("aborted", "daemon stopping")
                 await self.loop_task
-            qb.undeclare()
+            for qb in qbs:
+                qb.undeclare()
             if rec is not None:
                 rec.stop()
             self.bus.close()
