@@ -1,15 +1,21 @@
-"""Mission control and live state over Zenoh: `mission start|abort|status`, `status`."""
+"""Mission control and live state over Zenoh: `mission start [--wait]|abort|status`, `status`."""
 
 from __future__ import annotations
 
 import json
+import math
+import queue
+import threading
+import time
+from collections import Counter
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from robotd.cli.common import (
     EXIT_NOT_ARRIVED,
+    ProgressLine,
     app,
     fail,
     parse_goal,
@@ -22,29 +28,53 @@ app.add_typer(mission_app, name="mission")
 RobotOpt = Annotated[str, typer.Option("--robot", help="Robot id (the daemon's robot.id).")]
 ConnectOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoint to connect to (repeatable).")]
 ZconfOpt = Annotated[Path | None, typer.Option(help="Zenoh JSON5 config (credentials, TLS).")]
+EXIT_INTERRUPTED = 130
 
 
-def _ask(robot: str, op: str, payload: dict | None, connect: list[str] | None, zconf: Path | None,
-         timeout: float = 5.0) -> tuple[bool, dict]:
-    from robotd.telemetry.bus import BusSettings, open_session
+def _robot(robot: str, wildcard: bool = False) -> str:
+    """A --robot value that names exactly one robot (or ``*`` where the command allows all)."""
+    from robotd.config.loader import ROBOT_ID
+
+    if (wildcard and robot == "*") or ROBOT_ID.fullmatch(robot):
+        return robot
+    raise fail(f"--robot: {robot[:40]!r} is not a robot id (letters, digits, _ or -"
+               f"{'; or * for all' if wildcard else ''})")
+
+
+def _session(connect: list[str] | None, zconf: Path | None):  # noqa: ANN202 — a zenoh.Session
+    from robotd.telemetry.bus import BusError, BusSettings, open_session
 
     s = BusSettings(listen=(), connect=tuple(connect or ("tcp/127.0.0.1:7447",)),
                     zenoh_config=str(zconf) if zconf else None, mode="client")
     try:
-        session = open_session(s)
-    except Exception as e:  # noqa: BLE001 — zenoh: refused connection, bad credentials, bad config
-        raise fail(f"cannot reach the Zenoh network at {', '.join(s.connect)}: {e}", EXIT_NOT_ARRIVED) from None
+        return open_session(s)
+    except BusError as e:
+        raise fail(str(e), EXIT_NOT_ARRIVED) from None
+
+
+def _get(session, robot: str, op: str, payload: dict | None, zconf: Path | None,  # noqa: ANN001
+         timeout: float = 5.0) -> tuple[bool, dict]:
+    key = f"robotd/{robot}/mission/{op}"
+    replies = list(session.get(key, payload=json.dumps(payload) if payload is not None else None, timeout=timeout))
+    for r in replies:
+        try:
+            if r.ok is not None:
+                return True, json.loads(r.ok.payload.to_bytes())
+            return False, json.loads(r.err.payload.to_bytes())
+        except ValueError:
+            return False, {"error": "the reply is not JSON (is that a robotd daemon?)"}
+    who = f"the credentials in {zconf}" if zconf else "no credentials"
+    raise fail(f"no robot {robot!r} answered on {key} within {timeout:g} s: it is not running or not on this "
+               f"Zenoh network, or the router's access list does not let {who} ask it", EXIT_NOT_ARRIVED)
+
+
+def _ask(robot: str, op: str, payload: dict | None, connect: list[str] | None, zconf: Path | None,
+         timeout: float = 5.0) -> tuple[bool, dict]:
+    session = _session(connect, zconf)
     try:
-        replies = list(session.get(f"robotd/{robot}/mission/{op}",
-                                   payload=json.dumps(payload) if payload is not None else None, timeout=timeout))
+        return _get(session, robot, op, payload, zconf, timeout)
     finally:
         session.close()
-    for r in replies:
-        if r.ok is not None:
-            return True, json.loads(r.ok.payload.to_bytes())
-        return False, json.loads(r.err.payload.to_bytes())
-    raise fail(f"no robot {robot!r} answered on robotd/{robot}/mission/{op} within {timeout:g} s "
-               "(is `robotd serve` running there, and are you allowed to ask it?)", EXIT_NOT_ARRIVED)
 
 
 def _answer(ok: bool, body: dict) -> None:
@@ -54,24 +84,156 @@ def _answer(ok: bool, body: dict) -> None:
     raise typer.Exit(0 if ok else 1)
 
 
+class Inbox:
+    """Samples from Zenoh threads, decoded and checked against their stream's schema; the rest
+    are skipped and counted per key (a forged or garbled message never reaches the caller)."""
+
+    def __init__(self) -> None:
+        self.q: queue.Queue[tuple[str, str, dict]] = queue.Queue()
+        self.skipped: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    def __call__(self, sample) -> None:  # noqa: ANN001 — a zenoh Sample, on a Zenoh thread
+        key = str(sample.key_expr)
+        parts = key.split("/", 2)
+        msg: Any = None
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            pass
+        if len(parts) < 3 or msg is None or not _valid(parts[2], msg):
+            with self._lock:
+                self.skipped[key] += 1
+            return
+        self.q.put((parts[1], parts[2], msg))
+
+    def report(self) -> None:
+        with self._lock:
+            if self.skipped:
+                keys = ", ".join(f"{k} ({n})" for k, n in sorted(self.skipped.items()))
+                typer.echo(f"robotd: skipped {sum(self.skipped.values())} messages that do not match their "
+                           f"stream's schema: {keys}", err=True)
+
+
+_validators: dict[str, Any] = {}
+
+
+def _valid(stream: str, msg: Any) -> bool:
+    import fastjsonschema
+
+    from robotd.telemetry.schemas import schema_for
+
+    v = _validators.get(stream)
+    if v is None:
+        v = _validators[stream] = fastjsonschema.compile(schema_for(stream))
+    try:
+        v(msg)
+    except fastjsonschema.JsonSchemaException:
+        return False
+    return True
+
+
 @mission_app.command("start")
-def mission_start(robot: RobotOpt, goal: Annotated[str, typer.Option(help="X,Y,THETA_DEG in the world frame.")],
-                  connect: ConnectOpt = None, zenoh_config: ZconfOpt = None) -> None:
-    """Start a mission. Exit 0 accepted, 1 refused or unreachable, 2 usage."""
+def mission_start(
+    robot: RobotOpt,
+    goal: Annotated[str, typer.Option(help="X,Y,THETA_DEG in the world frame.")],
+    connect: ConnectOpt = None,
+    zenoh_config: ZconfOpt = None,
+    wait: Annotated[bool, typer.Option("--wait", help="Block until the mission ends, printing progress; "
+                                                     "exit 0 arrived, 1 not, 130 on Ctrl-C (the mission goes on).")]
+    = False,
+    silence: Annotated[float, typer.Option(help="With --wait: give up (exit 1) after this many seconds "
+                                                "without a word from the robot.")] = 10.0,
+) -> None:
+    """Start a mission. Exit 0 accepted (with --wait: arrived), 1 refused, unreachable (or not arrived), 2 usage."""
+    robot = _robot(robot)
     x, y, th = parse_goal(goal)
-    _answer(*_ask(robot, "start", {"goal": [x, y, th]}, connect, zenoh_config))
+    request = {"robot": robot, "goal": [x, y, th]}
+    if not wait:
+        _answer(*_ask(robot, "start", request, connect, zenoh_config))
+    if not silence > 0:
+        raise fail(f"--silence: expected a number of seconds > 0, got {silence:g}")
+    session = _session(connect, zenoh_config)
+    inbox = Inbox()
+    subs = []
+    try:
+        # listening before asking: the first state change cannot slip past
+        subs = [session.declare_subscriber(f"robotd/{robot}/{k}", inbox) for k in ("mission", "status", "cmd", "loop")]
+        ok, body = _get(session, robot, "start", request, zenoh_config)
+        if not ok:
+            _answer(ok, body)
+        typer.echo(f"robotd: mission {body.get('mission')} accepted by {robot}; waiting (Ctrl-C stops waiting, "
+                   "not the mission)", err=True)
+        try:
+            outcome = _wait(inbox, int(body.get("mission", 0)), (x, y, math.radians(th)), silence)
+        except KeyboardInterrupt:
+            typer.echo(f"robotd: stopped waiting; mission {body.get('mission')} is still running on {robot} "
+                       f"(`robotd mission abort --robot {robot}` stops it)", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        if outcome is None:
+            raise fail(f"nothing heard from {robot} for {silence:g} s: the daemon stopped, or this session lost "
+                       "it; the mission's outcome is unknown (`robotd mission status` asks again)", EXIT_NOT_ARRIVED)
+        try:  # the daemon's own summary of the mission; the stream's verdict stands if we may not ask
+            ok, st = _get(session, robot, "status", None, zenoh_config, timeout=2.0)
+            if ok and st.get("missions") == body.get("mission") and isinstance(st.get("last"), dict):
+                outcome = {**st["last"], "arrived": bool(st["last"].get("arrived"))}
+        except typer.Exit:
+            pass
+        typer.echo(json.dumps({"robot": robot, "mission": body.get("mission"), **outcome}))
+        typer.echo(f"robotd: mission {body.get('mission')} on {robot}: "
+                   f"{'arrived' if outcome['arrived'] else 'did not arrive'} ({outcome.get('reason', '?')}"
+                   f"{' — ' + outcome['detail'] if outcome.get('detail') else ''})", err=True)
+        raise typer.Exit(0 if outcome["arrived"] else EXIT_NOT_ARRIVED)
+    finally:
+        inbox.report()
+        for sub in subs:
+            sub.undeclare()
+        session.close()
+
+
+def _wait(inbox: Inbox, mission: int, goal: tuple[float, float, float], silence: float) -> dict | None:
+    """Follow the robot's streams until mission ``mission`` ends: its outcome, or None after
+    ``silence`` seconds without a message. Progress goes to stderr like `robotd run`'s."""
+    from robotd.control.angles import wrap
+    from robotd.runtime.loop import Progress
+
+    show = ProgressLine(True)
+    running = False  # a terminal state before our mission's "running" is an older mission's
+    rate = 0.0
+    while True:
+        try:
+            _, stream, msg = inbox.q.get(timeout=silence)
+        except queue.Empty:
+            return None
+        if stream == "loop":
+            rate = float(msg.get("rate_hz", rate))
+        elif stream == "cmd":
+            p = msg["pose"]
+            show(Progress(p["t"], math.hypot(p["x"] - goal[0], p["y"] - goal[1]),
+                          math.degrees(wrap(p["theta"] - goal[2])), int(msg.get("sigma", 1)), rate, "running"))
+        elif stream == "mission":
+            if msg["state"] == "running":
+                running = True
+            elif running and msg["state"] in ("arrived", "aborted", "faulted"):
+                return {"arrived": msg["state"] == "arrived", "reason": msg.get("reason") or msg["state"],
+                        **({"detail": msg["detail"]} if msg.get("detail") else {})}
+        elif stream == "status" and msg.get("state") == "idle" and (msg.get("missions") or 0) >= mission:
+            last = msg.get("last")  # the daemon is idle again after our mission: its summary is the outcome
+            if isinstance(last, dict):
+                return {**last, "arrived": bool(last.get("arrived"))}
 
 
 @mission_app.command("abort")
 def mission_abort(robot: RobotOpt, connect: ConnectOpt = None, zenoh_config: ZconfOpt = None) -> None:
     """Abort the running mission (the daemon stops the wheels first)."""
-    _answer(*_ask(robot, "abort", None, connect, zenoh_config, timeout=15.0))
+    robot = _robot(robot)
+    _answer(*_ask(robot, "abort", {"robot": robot}, connect, zenoh_config, timeout=15.0))
 
 
 @mission_app.command("status")
 def mission_status(robot: RobotOpt, connect: ConnectOpt = None, zenoh_config: ZconfOpt = None) -> None:
     """The daemon's mission state, goal and last summary, as JSON."""
-    _answer(*_ask(robot, "status", None, connect, zenoh_config))
+    _answer(*_ask(_robot(robot), "status", None, connect, zenoh_config))
 
 
 @app.command()
@@ -82,48 +244,44 @@ def status(
     zenoh_config: ZconfOpt = None,
     wait: Annotated[float, typer.Option(help="Seconds to listen before answering (without --follow).")] = 2.0,
 ) -> None:
-    """Live state from the bus: one line per robot heard (status heartbeat and loop ticks)."""
-    import threading
-    import time as _time
+    """Live state from the bus: one line per robot heard (status heartbeat and loop ticks).
 
-    from robotd.telemetry.bus import BusSettings, open_session
-
-    s = BusSettings(listen=(), connect=tuple(connect or ("tcp/127.0.0.1:7447",)),
-                    zenoh_config=str(zenoh_config) if zenoh_config else None, mode="client")
-    try:
-        session = open_session(s)
-    except Exception as e:  # noqa: BLE001
-        raise fail(f"cannot reach the Zenoh network at {', '.join(s.connect)}: {e}", EXIT_NOT_ARRIVED) from None
+    Messages that do not match their stream's schema are skipped and counted (reported on stderr)."""
+    robot = _robot(robot, wildcard=True)
+    if not wait > 0:
+        raise fail(f"--wait: expected a number of seconds > 0, got {wait:g}")
+    session = _session(connect, zenoh_config)
+    inbox = Inbox()
     seen: dict[str, dict] = {}
-    lock = threading.Lock()
+    subs = [session.declare_subscriber(f"robotd/{robot}/{k}", inbox) for k in ("status", "tick", "pose/filtered")]
 
-    def on(sample) -> None:  # noqa: ANN001
-        parts = str(sample.key_expr).split("/")
-        with lock:
-            d = seen.setdefault(parts[1], {})
-            d["/".join(parts[2:])] = json.loads(sample.payload.to_bytes())
-
-    subs = [session.declare_subscriber(f"robotd/{robot}/{k}", on) for k in ("status", "tick", "pose/filtered")]
+    def drain(until: float) -> None:
+        while (left := until - time.monotonic()) > 0:
+            try:
+                rid, stream, msg = inbox.q.get(timeout=left)
+            except queue.Empty:
+                return
+            seen.setdefault(rid, {})[stream] = msg
 
     def show() -> None:
-        with lock:
-            for rid, d in sorted(seen.items()):
-                st = d.get("status", {}).get("state") or d.get("tick", {}).get("state", "?")
-                p = d.get("pose/filtered", {}).get("pose", {}).get("position")
-                where = f" at ({p['x']:.3f}, {p['y']:.3f})" if p else ""
-                typer.echo(f"{rid}: {st}{where}")
+        for rid, d in sorted(seen.items()):
+            st = d.get("status", {}).get("state") or d.get("tick", {}).get("state", "?")
+            p = d.get("pose/filtered", {}).get("pose", {}).get("position")
+            where = f" at ({p['x']:.3f}, {p['y']:.3f})" if p else ""
+            typer.echo(f"{rid}: {st}{where}")
 
     try:
         if follow:
             while True:
-                _time.sleep(1.0)  # refresh period of the display
+                drain(time.monotonic() + 1.0)  # refresh period of the display
                 show()
         else:
-            _time.sleep(wait)  # listening window: heartbeats come at 1 Hz
+            drain(time.monotonic() + wait)  # listening window: heartbeats come at 1 Hz
             show()
     except KeyboardInterrupt:
         pass
     finally:
+        inbox.report()
         for sub in subs:
             sub.undeclare()
         session.close()
