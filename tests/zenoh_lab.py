@@ -33,14 +33,33 @@ class Proc:
         self.p = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
         self.lines: queue.Queue[str] = queue.Queue()
         self.err: list[str] = []
-        self.out = ""
-        threading.Thread(target=self._pump, daemon=True).start()
+        self._out: list[str] = []
+        self._pumps = [threading.Thread(target=self._pump, daemon=True),
+                       threading.Thread(target=lambda: self._out.extend(self.p.stdout), daemon=True)]
+        for t in self._pumps:
+            t.start()
 
     def _pump(self) -> None:
         for line in self.p.stderr:
             self.err.append(line)
             self.lines.put(line)
         self.lines.put("")  # EOF
+
+    @property
+    def out(self) -> str:
+        return "".join(self._out)
+
+    def wait(self, timeout: float) -> int:
+        """Its exit code once it exits by itself (killed if it does not within ``timeout``)."""
+        try:
+            self.p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            self.p.wait()
+            raise AssertionError(f"robotd {' '.join(self.args)} did not exit within {timeout:g} s") from None
+        for t in self._pumps:
+            t.join(10)
+        return self.p.returncode
 
     def wait_line(self, needle: str, timeout: float = 60) -> str:
         deadline = time.monotonic() + timeout
@@ -59,10 +78,12 @@ class Proc:
         if self.p.poll() is None:
             self.p.terminate()
         try:
-            self.out, _ = self.p.communicate(timeout=timeout)
+            self.p.wait(timeout)
         except subprocess.TimeoutExpired:
             self.p.kill()
-            self.out, _ = self.p.communicate()
+            self.p.wait()
+        for t in self._pumps:
+            t.join(10)
         return self.p.returncode
 
 

@@ -158,37 +158,44 @@ def mission_start(
     subs = []
     try:
         # listening before asking: the first state change cannot slip past
-        subs = [session.declare_subscriber(f"robotd/{robot}/{k}", inbox) for k in ("mission", "status", "cmd", "loop")]
+        subs = [session.declare_subscriber(f"robotd/{robot}/{k}", inbox) for k in ("mission", "status", "cmd")]
         ok, body = _get(session, robot, "start", request, zenoh_config)
         if not ok:
             _answer(ok, body)
         typer.echo(f"robotd: mission {body.get('mission')} accepted by {robot}; waiting (Ctrl-C stops waiting, "
                    "not the mission)", err=True)
         try:
-            outcome = _wait(inbox, int(body.get("mission", 0)), (x, y, math.radians(th)), silence)
+            code = _follow(session, inbox, robot, body, (x, y, math.radians(th)), silence, zenoh_config)
         except KeyboardInterrupt:
             typer.echo(f"robotd: stopped waiting; mission {body.get('mission')} is still running on {robot} "
                        f"(`robotd mission abort --robot {robot}` stops it)", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
-        if outcome is None:
-            raise fail(f"nothing heard from {robot} for {silence:g} s: the daemon stopped, or this session lost "
-                       "it; the mission's outcome is unknown (`robotd mission status` asks again)", EXIT_NOT_ARRIVED)
-        try:  # the daemon's own summary of the mission; the stream's verdict stands if we may not ask
-            ok, st = _get(session, robot, "status", None, zenoh_config, timeout=2.0)
-            if ok and st.get("missions") == body.get("mission") and isinstance(st.get("last"), dict):
-                outcome = {**st["last"], "arrived": bool(st["last"].get("arrived"))}
-        except typer.Exit:
-            pass
-        typer.echo(json.dumps({"robot": robot, "mission": body.get("mission"), **outcome}))
-        typer.echo(f"robotd: mission {body.get('mission')} on {robot}: "
-                   f"{'arrived' if outcome['arrived'] else 'did not arrive'} ({outcome.get('reason', '?')}"
-                   f"{' — ' + outcome['detail'] if outcome.get('detail') else ''})", err=True)
-        raise typer.Exit(0 if outcome["arrived"] else EXIT_NOT_ARRIVED)
+        raise typer.Exit(code)
     finally:
         inbox.report()
         for sub in subs:
             sub.undeclare()
         session.close()
+
+
+def _follow(session, inbox: Inbox, robot: str, accepted: dict, goal: tuple[float, float, float],  # noqa: ANN001
+            silence: float, zconf: Path | None) -> int:
+    """Wait for the accepted mission's end, print its outcome (JSON on stdout): the exit code."""
+    n = accepted.get("mission")
+    outcome = _wait(inbox, int(n or 0), goal, silence)
+    if outcome is None:
+        raise fail(f"nothing heard from {robot} for {silence:g} s: the daemon stopped, or this session lost "
+                   "it; the mission's outcome is unknown (`robotd mission status` asks again)", EXIT_NOT_ARRIVED)
+    try:  # the daemon's own summary of the mission; the stream's verdict stands if we may not ask
+        ok, st = _get(session, robot, "status", None, zconf, timeout=2.0)
+        if ok and st.get("missions") == n and isinstance(st.get("last"), dict):
+            outcome = {**st["last"], "arrived": bool(st["last"].get("arrived"))}
+    except typer.Exit:
+        pass
+    typer.echo(json.dumps({"robot": robot, "mission": n, **outcome}))
+    typer.echo(f"robotd: mission {n} on {robot}: {'arrived' if outcome['arrived'] else 'did not arrive'} "
+               f"({outcome.get('reason', '?')}{' — ' + outcome['detail'] if outcome.get('detail') else ''})", err=True)
+    return 0 if outcome["arrived"] else EXIT_NOT_ARRIVED
 
 
 def _wait(inbox: Inbox, mission: int, goal: tuple[float, float, float], silence: float) -> dict | None:
@@ -199,17 +206,17 @@ def _wait(inbox: Inbox, mission: int, goal: tuple[float, float, float], silence:
 
     show = ProgressLine(True)
     running = False  # a terminal state before our mission's "running" is an older mission's
-    rate = 0.0
+    first: tuple[int, float] | None = None  # (tick, mission time) of the first command: the loop's rate
     while True:
         try:
             _, stream, msg = inbox.q.get(timeout=silence)
         except queue.Empty:
             return None
-        if stream == "loop":
-            rate = float(msg.get("rate_hz", rate))
-        elif stream == "cmd":
-            p = msg["pose"]
-            show(Progress(p["t"], math.hypot(p["x"] - goal[0], p["y"] - goal[1]),
+        if stream == "cmd":
+            p, k, t = msg["pose"], int(msg["k"]), float(msg["t"])
+            first = first or (k, t)
+            rate = (k - first[0]) / (t - first[1]) if t > first[1] else 0.0
+            show(Progress(t, math.hypot(p["x"] - goal[0], p["y"] - goal[1]),
                           math.degrees(wrap(p["theta"] - goal[2])), int(msg.get("sigma", 1)), rate, "running"))
         elif stream == "mission":
             if msg["state"] == "running":
