@@ -40,6 +40,7 @@ def expected() -> dict[str, dict[str, str]]:
                "status r1": "ok" if operator else "denied",
                "start r1": "ok" if operator else "denied",
                "abort r1": "ok" if operator else "denied",
+               "start r1 (100 kB request)": "denied",  # the router's low-pass filter; the daemon's own bound is 1 kB
                "subscribe robotd/**": "hears" if role in ("operator", "viewer") else "deaf",
                "answer r1 status": "answers" if role == "robot-r1" else "dropped"}
         for w in WILDCARDS:
@@ -158,6 +159,7 @@ def test_every_role_can_do_exactly_what_the_model_says(lab, tmp_path):
     for role, s in live.items():
         for w in WILDCARDS:
             actual[role][f"start {w}"] = query_cell(get(s, w, {"robot": "r1", "goal": GOAL}))
+        actual[role]["start r1 (100 kB request)"] = query_cell(get(s, "robotd/r1/mission/start", b"[" * 100_000))
         if role != "operator":
             actual[role]["start r1"] = query_cell(get(s, "robotd/r1/mission/start", {"robot": "r1", "goal": GOAL}))
             actual[role]["status r1"] = query_cell(get(s, "robotd/r1/mission/status"))
