@@ -132,6 +132,13 @@ def test_cli_tells_refused_credentials_from_a_router_that_is_down(lab):
     down = robotd("mission", "status", "--robot", "r1", "--connect", f"tcp/127.0.0.1:{free_port()}",
                   "--zenoh-config", str(CREDENTIALS["operator"]), timeout=60)
     assert down.returncode == 1 and "no Zenoh router is reachable" in down.stderr
+    # a daemon with a wrong password: one line naming the setting, exit 2 (fix the config), nothing moves
+    bad = lab.tmp / "robot-r1-wrong.json5"
+    bad.write_text(json.dumps({"transport": {"auth": {"usrpwd": {"user": "robot-r1", "password": "guess"}}}}))
+    srv = robotd("serve", str(lab.daemon_config("r1", zenoh_config=str(bad))), timeout=60)
+    assert srv.returncode == 2, srv.stderr
+    assert srv.stderr.startswith("robotd: error: telemetry.zenoh_config: the Zenoh router at") and \
+        "'robot-r1'" in srv.stderr and len(srv.stderr.strip().splitlines()) == 1, srv.stderr
 
 
 def test_every_role_can_do_exactly_what_the_model_says(lab, tmp_path):

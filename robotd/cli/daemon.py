@@ -47,8 +47,8 @@ def serve(
 
     try:
         code = asyncio.run(srv.serve(ready))
-    except BusError as e:
-        raise fail(f"telemetry: {e}") from None
+    except BusError as e:  # a router that does not answer is a device that does not respond (1)
+        raise fail(f"telemetry.{e.field}: {e}", 1 if e.field == "connect" else 2) from None
     raise typer.Exit(code)
 
 

@@ -63,15 +63,18 @@ class Server:
     def _on_query(self, op: str, query) -> None:  # noqa: ANN001
         asked = str(query.key_expr)
         payload = query.payload.to_bytes() if query.payload is not None else b""
-        fut = asyncio.run_coroutine_threadsafe(self._handle(op, asked, payload), self.aio)
         try:
+            fut = asyncio.run_coroutine_threadsafe(self._handle(op, asked, payload), self.aio)
             ok, body = fut.result(timeout=20 if op == "abort" else 5)
         except Exception as e:  # noqa: BLE001 — reported to the asker, never raised on Zenoh's thread
-            ok, body = False, {"error": f"internal error: {type(e).__name__}"}
-        if ok:
-            query.reply(self.mission_key(op), json.dumps(body))
-        else:
-            query.reply_err(json.dumps(body))
+            ok, body = False, {"error": f"internal error: {type(e).__name__}", "reason": "internal"}
+        try:
+            if ok:
+                query.reply(self.mission_key(op), json.dumps(body))
+            else:
+                query.reply_err(json.dumps(body))
+        except Exception:  # noqa: BLE001, S110 — the asker left (query timed out): nothing to tell
+            pass
 
     async def _handle(self, op: str, asked: str, payload: bytes) -> tuple[bool, dict]:
         if asked != self.mission_key(op):  # a wildcard selector that happens to include our key

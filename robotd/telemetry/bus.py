@@ -130,7 +130,12 @@ def exposure_problem(s: BusSettings) -> tuple[str, str] | None:
 
 
 class BusError(RuntimeError):
-    pass
+    """The session could not be opened; ``field`` is the telemetry setting at fault
+    (``listen``, ``connect`` or ``zenoh_config``), for callers that name it."""
+
+    def __init__(self, message: str, field: str = "listen"):
+        super().__init__(message)
+        self.field = field
 
 
 def _tcp_reachable(endpoint: str, timeout: float = 1.0) -> bool | None:
@@ -163,21 +168,22 @@ def open_session(s: BusSettings) -> zenoh.Session:
     except zenoh.ZError as e:
         err = _zerr(e)
         if conf is None:
-            raise BusError(f"cannot use the Zenoh config {s.zenoh_config}: {err}") from None
+            raise BusError(f"cannot use the Zenoh config {s.zenoh_config}: {err}", "zenoh_config") from None
         if not s.connect or "Unable to connect" not in err:
             where = ", ".join(s.listen) if s.listen else ", ".join(s.connect)
-            raise BusError(f"cannot open the Zenoh session ({s.mode}, {where}): {err}") from None
+            raise BusError(f"cannot open the Zenoh session ({s.mode}, {where}): {err}",
+                           "listen" if s.listen else "connect") from None
         reach = [_tcp_reachable(ep) for ep in s.connect]
         eps = ", ".join(s.connect)
         if all(r is False for r in reach):
             raise BusError(f"no Zenoh router is reachable at {eps} (nothing accepts connections there); "
-                           "start it, or check the endpoint") from None
+                           "start it, or check the endpoint", "connect") from None
         if any(reach):
             raise BusError(f"the Zenoh router at {eps} is reachable but refused the session: it did not accept "
                            f"{_who(s, conf)}; check the user and password against the router's users file "
-                           "(or it is not a compatible Zenoh router)") from None
+                           "(or it is not a compatible Zenoh router)", "zenoh_config") from None
         raise BusError(f"cannot open a Zenoh session to {eps}: either nothing is reachable there or it refused "
-                       f"{_who(s, conf)}") from None
+                       f"{_who(s, conf)}", "connect") from None
 
 
 def key(robot_id: str, stream: str) -> str:
