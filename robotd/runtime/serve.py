@@ -131,7 +131,10 @@ class Server:
                 self.bus.publish("status", self.status())
 
     def status(self) -> dict:
-        state = self.current.mission.state.value if self.current is not None else "idle"
+        state = "idle"
+        if self.current is not None:  # accepted but still opening its adapters counts as running, never idle
+            state = self.current.mission.state.value
+            state = "running" if state == "idle" else state
         goal = [self.goal.x, self.goal.y, math.degrees(self.goal.theta)] if self.goal else None
         return {"robot": self.cfg.robot_id, "state": state, "goal": goal, "missions": self.missions,
                 "last": self.last, "refusals": self.refusals, "refused": dict(self.refused)}
