@@ -162,9 +162,9 @@ def mission_start(
         ok, body = _get(session, robot, "start", request, zenoh_config)
         if not ok:
             _answer(ok, body)
-        typer.echo(f"robotd: mission {body.get('mission')} accepted by {robot}; waiting (Ctrl-C stops waiting, "
-                   "not the mission)", err=True)
-        try:
+        try:  # from here on a Ctrl-C, wherever it lands, leaves an accepted mission running and says so
+            typer.echo(f"robotd: mission {body.get('mission')} accepted by {robot}; waiting (Ctrl-C stops "
+                       "waiting, not the mission)", err=True)
             code = _follow(session, inbox, robot, body, (x, y, math.radians(th)), silence, zenoh_config)
         except KeyboardInterrupt:
             typer.echo(f"robotd: stopped waiting; mission {body.get('mission')} is still running on {robot} "
