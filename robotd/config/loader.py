@@ -106,7 +106,8 @@ def _telemetry(tn: Node, path: str, robot_id: str) -> BusSettings:
     for k, dflt in (("listen", [] if mode == "client" else [DEFAULT_ENDPOINT]), ("connect", [])):
         v = tn.raw(k, dflt)
         if not isinstance(v, list) or not all(isinstance(e, str) and "/" in e for e in v):
-            raise ConfigError(f"telemetry.{k}", f"expected a list of Zenoh endpoints (tcp/127.0.0.1:7447), got {v!r}")
+            shown = repr(v) if len(repr(v)) <= 60 else repr(v)[:57] + "..."
+            raise ConfigError(f"telemetry.{k}", f"expected a list of Zenoh endpoints (tcp/127.0.0.1:7447), got {shown}")
         endpoints[k] = tuple(v)
     if tn.has("listen") and not endpoints["listen"]:
         raise ConfigError("telemetry.listen", "is empty, and Zenoh would then listen on every interface; give a "
