@@ -106,6 +106,7 @@ def exposure_problem(s: BusSettings) -> tuple[str, str] | None:
     if not listen and not connect:
         return None
     field, ep = ("listen", listen[0]) if listen else ("connect", connect[0])
+    ep = ep if len(ep) <= 80 else ep[:77] + "..."
     if not s.allow_network:
         return field, (f"{ep} is not on this machine; a daemon stays on loopback unless told otherwise: set "
                        "telemetry.allow_network: true (with a zenoh_config that authenticates) or use tcp/127.0.0.1")
