@@ -40,6 +40,7 @@ def expected() -> dict[str, dict[str, str]]:
                "status r1": "ok" if operator else "denied",
                "start r1": "ok" if operator else "denied",
                "abort r1": "ok" if operator else "denied",
+               "abort robotd/*/*/abort": "denied",
                "start r1 (100 kB request)": "denied",  # the router's low-pass filter; the daemon's own bound is 1 kB
                "subscribe robotd/**": "hears" if role in ("operator", "viewer") else "deaf",
                "answer r1 status": "answers" if role == "robot-r1" else "dropped"}
@@ -182,6 +183,7 @@ def test_every_role_can_do_exactly_what_the_model_says(lab, tmp_path):
     actual["operator"]["status r1"] = query_cell(get(op, "robotd/r1/mission/status"))
     actual["operator"]["start r1"] = query_cell(get(op, "robotd/r1/mission/start", {"robot": "r1", "goal": GOAL}))
     for role, s in live.items():
+        actual[role]["abort robotd/*/*/abort"] = query_cell(get(s, "robotd/*/*/abort", {"robot": "r1"}))
         if role != "operator":
             actual[role]["abort r1"] = query_cell(get(s, "robotd/r1/mission/abort", {"robot": "r1"}))
     assert status_of(watcher, "r1")["state"] == "running"
