@@ -64,7 +64,7 @@ def procs():
 def daemon_cfg(tmp_path, robot, port, zconf=None):
     d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
     d["robot"]["id"] = robot
-    d["telemetry"] = {"mode": "peer", "listen": [], "connect": [f"tcp/127.0.0.1:{port}"], "record": False}
+    d["telemetry"] = {"mode": "client", "connect": [f"tcp/127.0.0.1:{port}"], "record": False}
     if zconf:
         d["telemetry"]["zenoh_config"] = str(zconf)
     p = tmp_path / f"{robot}.yaml"
@@ -112,7 +112,8 @@ def test_fleet_meets_through_a_router_recorder_and_missions_reach_one_robot(tmp_
     busy = subprocess.run([*PY, "mission", "start", "--robot", "r2", "--goal", "0,0,0", "--connect",
                            f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
     assert busy.returncode == 1 and "a mission is running" in busy.stderr
-    for bad, why in (({"goal": "here"}, "malformed request"), ({"goal": [0.4, 0.4, 0]}, "contains the goal pose")):
+    for bad, why in (({"robot": "r1", "goal": "here"}, "malformed request"),
+                     ({"robot": "r1", "goal": [0.4, 0.4, 0]}, "contains the goal pose")):
         ok, body = ask(port, "r1", "start", bad)
         assert not ok and why in body["error"]
     done = until(lambda: (s := ask(port, "r2", "status", timeout=1.0)) and s[1]["state"] == "idle"
@@ -139,7 +140,7 @@ def auth_configs(tmp_path):
     text = (src / "router-auth.json5").read_text().replace('"users.txt"', json.dumps(str(src / "users.txt")))
     router = tmp_path / "router.json5"
     router.write_text(text)
-    return router, {u: src / f"{u}.json5" for u in ("robot", "operator", "viewer")}
+    return router, {u: src / f"{u}.json5" for u in ("robot-r1", "operator", "viewer")}
 
 
 def test_authentication_and_access_control_on_the_mission_key_space(tmp_path, procs):
@@ -148,22 +149,22 @@ def test_authentication_and_access_control_on_the_mission_key_space(tmp_path, pr
     rec = procs.start("record", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}", "--zenoh-config",
                       str(router), "--out", str(tmp_path / "lab.mcap"))
     wait_line(rec, "recording")
-    d = procs.start("serve", str(daemon_cfg(tmp_path, "lab1", port, users["robot"])), "--speed", "5")
+    d = procs.start("serve", str(daemon_cfg(tmp_path, "r1", port, users["robot-r1"])), "--speed", "5")
     wait_line(d, "serving")
-    until(lambda: ask(port, "lab1", "status", zconf=users["operator"], timeout=1.0))
+    until(lambda: ask(port, "r1", "status", zconf=users["operator"], timeout=1.0))
     # no credentials: the session cannot even join, and the CLI says so
-    anon = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
+    anon = subprocess.run([*PY, "mission", "start", "--robot", "r1", "--goal", "0,0,0", "--connect",
                            f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
-    assert anon.returncode == 1 and "cannot reach the Zenoh network" in anon.stderr
+    assert anon.returncode == 1 and "reachable but refused the session" in anon.stderr
     with pytest.raises(BusError):
         open_session(BusSettings(mode="client", listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
     # authenticated but not allowed on the mission key space
-    viewer = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
+    viewer = subprocess.run([*PY, "mission", "start", "--robot", "r1", "--goal", "0,0,0", "--connect",
                              f"tcp/127.0.0.1:{port}", "--zenoh-config", str(users["viewer"])],
                             capture_output=True, text=True, timeout=60)
-    assert viewer.returncode == 1 and "no robot 'lab1' answered" in viewer.stderr
-    assert ask(port, "lab1", "status", zconf=users["operator"])[1]["missions"] == 0  # nothing moved
-    ok = subprocess.run([*PY, "mission", "start", "--robot", "lab1", "--goal", "0,0,0", "--connect",
+    assert viewer.returncode == 1 and "no robot 'r1' answered" in viewer.stderr
+    assert ask(port, "r1", "status", zconf=users["operator"])[1]["missions"] == 0  # nothing moved
+    ok = subprocess.run([*PY, "mission", "start", "--robot", "r1", "--goal", "0,0,0", "--connect",
                          f"tcp/127.0.0.1:{port}", "--zenoh-config", str(users["operator"])],
                         capture_output=True, text=True, timeout=60)
     assert ok.returncode == 0, ok.stderr
