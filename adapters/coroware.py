@@ -305,8 +305,9 @@ def kinematics(opts: Node) -> Kinematics:
         sign_2=opts.integer("sign_2", -1, ge=-1, le=1),
         max_ticks=opts.integer("max_ticks", 127, ge=1),
     )
-    if 0 in (k.sign_1, k.sign_2):
-        raise ConfigError(f"{opts.path}.sign_1", "channel signs are +1 or −1")
+    for name in ("sign_1", "sign_2"):
+        if getattr(k, name) == 0:
+            raise ConfigError(f"{opts.path}.{name}", "channel signs are +1 or −1, got 0")
     return k
 
 

@@ -10,21 +10,31 @@ occluded object is sent as an exact all-zero pose (treated as "not visible").
 
 Every datagram is either parsed or dropped and counted by reason; nothing raises
 into the loop.
+
+Frame numbers guard against duplicates and reordering, but the frame-number state follows only
+the poses the outlier gate accepts (:meth:`ViconUdpSource.gate_verdict`): one forged datagram
+with frame 2³¹−1 cannot blacklist the real stream. Out-of-sequence frames (a Tracker restart
+counting from 1 again, a large jump forwards) are dropped until ``resync_frames`` of them follow
+each other in sequence; then the source resynchronises on them and the gate judges their poses.
+``allow_from`` is a filter against stray senders, not authentication: UDP source addresses can be
+forged by anyone on the network path.
 """
 
 from __future__ import annotations
 
 import asyncio
 import collections
+import errno
 import ipaddress
 import math
+import os
 import socket
 import struct
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 
 from robotd.config.schema import ConfigError, Node
-from robotd.runtime.adapters import AdapterContext, PoseSample
+from robotd.runtime.adapters import AdapterContext, DeviceError, PoseSample
 from robotd.runtime.clock import Clock
 
 HEADER = struct.Struct("<IB")
@@ -32,6 +42,7 @@ ITEM_HEADER = struct.Struct("<BH")
 OBJECT = struct.Struct("<24s6d")  # 72 bytes
 OBJECT_ID = 0
 FRAME_MOD = 2**32
+NAMES_KEPT = 16  # object names remembered for the "no pose" diagnosis
 
 
 class ParseError(ValueError):
@@ -114,28 +125,113 @@ class MocapTransform:
                                                                                 math.cos(th + self.yaw)))
 
 
+@dataclass(frozen=True, slots=True)
+class FramedPose(PoseSample):
+    """A pose with the Vicon frame number it came in, so the gate's verdict can be matched to it."""
+
+    frame: int = 0
+
+
+class FrameOrder:
+    """Frame-number bookkeeping: duplicates, reordering, jumps, and resynchronisation.
+
+    ``sent`` is the frame of the newest pose handed on, ``accepted`` that of the newest pose the
+    gate accepted; a rejected pose rolls ``sent`` back to ``accepted``, so a forged frame number
+    only counts if its pose convinced the gate.
+    """
+
+    def __init__(self, max_jump: int, resync_frames: int):
+        self.max_jump, self.resync_frames = max_jump, resync_frames
+        self.sent: int | None = None
+        self.accepted: int | None = None
+        self.gaps = 0  # frames missing between consecutive poses handed on
+        self.resyncs = 0
+        self._cand: int | None = None  # newest out-of-sequence frame
+        self._cand_run = 0  # out-of-sequence frames in sequence with each other, up to _cand
+
+    def admit(self, frame: int) -> str | None:
+        """None to hand the pose on, else the reason it is dropped."""
+        ref = self.sent
+        if ref is not None:
+            ahead = (frame - ref) % FRAME_MOD
+            if ahead == 0:
+                return "duplicate frame"
+            if ahead > self.max_jump:  # backwards (ahead ≥ 2³¹ wraps to a huge number) or far ahead
+                if self._cand is not None and 0 < (frame - self._cand) % FRAME_MOD <= self.max_jump:
+                    self._cand_run += 1
+                else:
+                    self._cand_run = 1
+                self._cand = frame
+                if self._cand_run < self.resync_frames:
+                    return "stale (reordered) frame" if ahead >= FRAME_MOD // 2 else "frame number jump"
+                self.resyncs += 1  # a run in sequence: a restarted Tracker, or a long occlusion
+            else:
+                self.gaps += ahead - 1
+        self.sent = frame
+        return None
+
+    def verdict(self, frame: int, accepted: bool) -> None:
+        if accepted:
+            self.accepted = frame
+            # poses handed on after this one keep their place; otherwise (the gate adopted a
+            # track whose frames were out of sequence) the order follows the accepted frame
+            if self.sent is None or (self.sent - frame) % FRAME_MOD > self.max_jump:
+                self.sent = frame
+        elif frame == self.sent:
+            self.sent = self.accepted
+
+
+def kernel_drops(inode: int, paths: tuple[str, ...] = ("/proc/net/udp", "/proc/net/udp6")) -> int | None:
+    """Datagrams the kernel dropped for our socket (receive buffer full), from the ``drops``
+    column of /proc/net/udp; None where the kernel does not say (not Linux)."""
+    for path in paths:
+        try:
+            with open(path, encoding="ascii") as f:
+                next(f, None)
+                for line in f:
+                    cols = line.split()
+                    if len(cols) >= 13 and cols[9] == str(inode):
+                        return int(cols[12])
+        except (OSError, ValueError):
+            continue
+    return None
+
+
 class ViconUdpSource(asyncio.DatagramProtocol):
     simulated = False
 
     def __init__(self, clock: Clock, host: str, port: int, object_name: str, allowed: list, xf: MocapTransform,
-                 queue_size: int = 64):
+                 queue_size: int = 64, field: str = "pose_source", max_jump: int = 1000, resync_frames: int = 5):
         self.clock = clock
         self.host, self.port = host, port
         self.object_name = object_name
         self.allowed = allowed  # list of ip_network
         self.xf = xf
+        self.field = field  # config path, for errors
         self.drops: collections.Counter[str] = collections.Counter()
         self.accepted = 0
-        self.gaps = 0  # frames missing between consecutive accepted ones
-        self.last_frame: int | None = None
+        self.order = FrameOrder(max_jump, resync_frames)
+        self.datagrams = 0  # every datagram that reached the socket
+        self.names_seen: dict[str, None] = {}  # object names in allowed, well-formed datagrams
+        self.refused_from: dict[str, None] = {}  # source addresses refused by allow_from
         self._q: asyncio.Queue[PoseSample] = asyncio.Queue(queue_size)
         self.transport: asyncio.DatagramTransport | None = None
         self.bound: tuple[str, int] | None = None
+        self._inode: int | None = None
         self.opened = asyncio.Event()  # set once bound: an emitter can learn the port
+
+    @property
+    def gaps(self) -> int:
+        return self.order.gaps
+
+    @property
+    def last_frame(self) -> int | None:
+        return self.order.sent
 
     # --- asyncio protocol -------------------------------------------------------
     def datagram_received(self, data: bytes, addr) -> None:  # noqa: ANN001
         t = self.clock.now()
+        self.datagrams += 1
         try:
             ip = ipaddress.ip_address(addr[0])
         except ValueError:
@@ -143,6 +239,8 @@ class ViconUdpSource(asyncio.DatagramProtocol):
             return
         if not any(ip in net for net in self.allowed):
             self.drops["source not allowed"] += 1
+            if len(self.refused_from) < NAMES_KEPT:
+                self.refused_from[str(ip)] = None
             return
         try:
             frame, objects = parse_datagram(data)
@@ -151,23 +249,20 @@ class ViconUdpSource(asyncio.DatagramProtocol):
             return
         obj = next((o for o in objects if o.name == self.object_name), None)
         if obj is None:
+            for o in objects[:NAMES_KEPT]:
+                if len(self.names_seen) < NAMES_KEPT:
+                    self.names_seen[o.name] = None
             self.drops["object not in frame"] += 1
             return
         if obj.t_mm == (0.0, 0.0, 0.0) and obj.r_rad == (0.0, 0.0, 0.0):
             self.drops["not visible (all-zero pose)"] += 1
             return
-        if self.last_frame is not None:
-            ahead = (frame - self.last_frame) % FRAME_MOD
-            if ahead == 0:
-                self.drops["duplicate frame"] += 1
-                return
-            if ahead >= FRAME_MOD // 2:
-                self.drops["stale (reordered) frame"] += 1
-                return
-            self.gaps += ahead - 1
-        self.last_frame = frame
+        why = self.order.admit(frame)
+        if why is not None:
+            self.drops[why] += 1
+            return
         x, y, th = self.xf.apply(obj.t_mm[0], obj.t_mm[1], yaw_xyz(*obj.r_rad))
-        sample = PoseSample(t, x, y, th)
+        sample = FramedPose(t, x, y, th, frame)
         if self._q.full():  # the loop only wants the newest
             self._q.get_nowait()
             self.drops["queue overflow (older pose superseded)"] += 1
@@ -177,13 +272,41 @@ class ViconUdpSource(asyncio.DatagramProtocol):
     def error_received(self, exc: Exception) -> None:
         self.drops[f"socket error: {type(exc).__name__}"] += 1
 
+    def gate_verdict(self, sample: PoseSample, accepted: bool) -> None:
+        """Called by the outlier gate for each pose it judged: the frame-number state follows it."""
+        if isinstance(sample, FramedPose):
+            self.order.verdict(sample.frame, accepted)
+
     # --- PoseSource ---------------------------------------------------------------
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
         fam = socket.AF_INET6 if ":" in self.host else socket.AF_INET
-        self.transport, _ = await loop.create_datagram_endpoint(lambda: self, local_addr=(self.host, self.port),
-                                                                family=fam)
+        where = f"{self.field}.bind"
+        addr = f"[{self.host}]:{self.port}" if ":" in self.host else f"{self.host}:{self.port}"
+        try:
+            self.transport, _ = await loop.create_datagram_endpoint(lambda: self, local_addr=(self.host, self.port),
+                                                                    family=fam)
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                raise DeviceError(where, f"UDP {addr} is already in use by another program",
+                                  f"stop it (`ss -ulpn 'sport = :{self.port}'` shows which) or set "
+                                  f"{where} to a free port and point the Vicon stream at it") from None
+            if e.errno in (errno.EACCES, errno.EPERM):
+                raise DeviceError(where, f"not permitted to bind UDP {addr}",
+                                  "ports below 1024 need privileges; use a port ≥ 1024 (Vicon's default is "
+                                  "51001)") from None
+            if e.errno == errno.EADDRNOTAVAIL:
+                raise DeviceError(where, f"{self.host} is not an address of this machine",
+                                  "use 0.0.0.0 (every interface), 127.0.0.1, or an address `ip addr` lists"
+                                  ) from None
+            raise DeviceError(where, f"cannot bind UDP {addr}: {e.strerror or e}",
+                              f"check {where}") from None
         self.bound = self.transport.get_extra_info("sockname")[:2]
+        sock = self.transport.get_extra_info("socket")
+        try:
+            self._inode = os.fstat(sock.fileno()).st_ino
+        except (OSError, AttributeError):
+            self._inode = None
         self.opened.set()
 
     async def poses(self) -> AsyncIterator[PoseSample]:
@@ -195,7 +318,30 @@ class ViconUdpSource(asyncio.DatagramProtocol):
             self.transport.close()
 
     def diagnostics(self) -> dict:
-        return {"accepted": self.accepted, "frame_gaps": self.gaps, "dropped": dict(self.drops)}
+        out = {"accepted": self.accepted, "frame_gaps": self.order.gaps, "resyncs": self.order.resyncs,
+               "dropped": dict(self.drops)}
+        if self._inode is not None and self.transport is not None and not self.transport.is_closing():
+            out["kernel_drops"] = kernel_drops(self._inode)
+        return out
+
+    def diagnose_no_pose(self) -> str:
+        """Why no pose has come through, in the words a user needs to fix it."""
+        host, port = self.bound or (self.host, self.port)
+        where = f"on UDP {host}:{port} for object {self.object_name!r}"
+        if self.datagrams == 0:
+            return f"no datagram arrived {where} (is the Tracker streaming to this address and port?)"
+        if self.accepted:
+            return (f"{self.accepted} poses of {self.object_name!r} arrived {where} but the outlier gate accepted "
+                    "none (see outliers.confirm_frames and the noise settings)")
+        if self.names_seen:
+            names = ", ".join(repr(n) for n in self.names_seen)
+            return f"{self.datagrams} datagrams arrived {where}; objects seen: {names} (check {self.field}.object)"
+        if self.refused_from:
+            who = ", ".join(self.refused_from)
+            return (f"{self.datagrams} datagrams arrived {where}, all from addresses outside "
+                    f"{self.field}.allow_from: {who}")
+        worst = ", ".join(f"{k} ×{v}" for k, v in self.drops.most_common(3))
+        return f"{self.datagrams} datagrams arrived {where}, none usable: {worst}"
 
 
 def parse_hostport(text: str, path: str) -> tuple[str, int]:
@@ -231,4 +377,5 @@ def create_source(opts: Node, ctx: AdapterContext) -> ViconUdpSource:
     xf = MocapTransform(t.number("x", 0.0), t.number("y", 0.0), math.radians(t.number("yaw_deg", 0.0)),
                         t.number("scale", 0.001, gt=0))
     t.done()
-    return ViconUdpSource(ctx.clock, host, port, name, allowed, xf)
+    resync = opts.integer("resync_frames", 5, ge=2, le=1000)
+    return ViconUdpSource(ctx.clock, host, port, name, allowed, xf, field=opts.path, resync_frames=resync)

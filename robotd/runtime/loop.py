@@ -89,7 +89,10 @@ class ControlLoop:
         self._prev = (0.0, 0.0)
         self._sigma = 1
         # the per-tick safety checks, in order; the first verdict wins
-        self.monitors: list[Monitor] = default_monitors(params, world) if monitors is None else list(monitors)
+        self.monitors: list[Monitor] = (default_monitors(params, world, gate, source) if monitors is None
+                                        else list(monitors))
+        if gate is not None and gate.on_verdict is None:  # a source may keep its state in step with the gate
+            gate.on_verdict = getattr(source, "gate_verdict", None)
 
     @property
     def min_clearance(self) -> float:

@@ -7,18 +7,32 @@ accepted pose: ‖Δp‖ ≤ v_max·Δt + k·σ_p and |Δθ| ≤ ω_max·Δt + k
 
 - Start-up: nothing is trusted until ``confirm`` consecutive frames agree with each
   other under the same gate.
-- Recovery: if the robot really is elsewhere (it was carried, or the trusted pose
-  was itself a long-lived error), ``reacquire`` consecutive rejected frames that agree
-  with each other replace the trusted pose, and a diagnostic says so.
+- A rival track: rejected frames that agree with each other (each within ``RIVAL_WINDOW_S``
+  of the previous) form a rival track. Alone, the gate switches to it after ``reacquire``
+  frames, with a diagnostic (the robot was carried, or the trusted pose was itself a
+  long-lived error).
+- Supervised (a safety monitor — ``robotd.runtime.monitors.reacquire`` — has called
+  :meth:`OutlierGate.supervise`): the gate never switches on its own. A rival of
+  ``reacquire`` frames becomes :attr:`OutlierGate.candidate` and the monitor decides — hold
+  the wheels, adopt it if it agrees with the robot's motion, or end the mission. A real
+  mocap stream that keeps arriving does not reset the rival then: a forged or reflected
+  second track next to the real one is exactly what must stop the robot.
+
+``on_verdict(sample, accepted)`` is told about every pose judged (accepted or still confirming
+at start-up: True; rejected: False), so a source can keep its own state — Vicon frame numbers —
+in step with what the gate believes.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from robotd.control.angles import wrap
 from robotd.runtime.adapters import PoseSample
+
+RIVAL_WINDOW_S = 0.1  # rival frames further apart than this do not form one track
 
 
 @dataclass(frozen=True)
@@ -39,26 +53,49 @@ class OutlierGate:
     accepted: int = 0
     rejected: int = 0
     reacquired: int = 0
-    _run: list[PoseSample] = field(default_factory=list)  # candidate consensus frames
+    _run: list[PoseSample] = field(default_factory=list)  # start-up consensus frames
+    rival: list[PoseSample] = field(default_factory=list)  # rejected frames that agree with each other
+    candidate: PoseSample | None = None  # supervised: a rival of `reacquire` frames awaiting the decision
+    supervised: bool = False
+    on_verdict: Callable[[PoseSample, bool], None] | None = None
     diagnostics: list[str] = field(default_factory=list)
+
+    def supervise(self) -> None:
+        """A safety monitor takes the re-acquisition decision from now on."""
+        self.supervised = True
 
     def consistent(self, a: PoseSample, b: PoseSample) -> bool:
         dt = max(b.t - a.t, 0.0)
         p = self.p
         dpos = math.hypot(b.x - a.x, b.y - a.y)
         dth = abs(wrap(b.theta - a.theta))
-        return (dpos <= p.v_max * dt + p.k_sigma * p.noise_m * math.sqrt(2)
-                and dth <= p.omega_max * dt + p.k_sigma * p.noise_rad * math.sqrt(2))
+        return (dpos <= p.v_max * dt + self.slack_m and dth <= p.omega_max * dt + self.slack_rad)
 
-    def _extend_run(self, s: PoseSample) -> None:
-        if self._run and not self.consistent(self._run[-1], s):
-            self._run = []
-        self._run.append(s)
+    @property
+    def slack_m(self) -> float:
+        """Position difference two measurements of one pose may show (k σ √2)."""
+        return self.p.k_sigma * self.p.noise_m * math.sqrt(2)
+
+    @property
+    def slack_rad(self) -> float:
+        return self.p.k_sigma * self.p.noise_rad * math.sqrt(2)
+
+    def _extend(self, run: list[PoseSample], s: PoseSample, window: float = math.inf) -> None:
+        if run and (s.t - run[-1].t > window or not self.consistent(run[-1], s)):
+            run.clear()
+        run.append(s)
+        if len(run) > self.p.reacquire:  # only the length and the newest frames matter
+            del run[: len(run) - self.p.reacquire]
+
+    def _tell(self, s: PoseSample, ok: bool) -> None:
+        if self.on_verdict is not None:
+            self.on_verdict(s, ok)
 
     def update(self, s: PoseSample) -> PoseSample | None:
         """The pose to use, or None if this one is rejected (or not yet confirmed)."""
         if self.trusted is None:
-            self._extend_run(s)
+            self._extend(self._run, s)
+            self._tell(s, True)
             if len(self._run) >= self.p.confirm:
                 self.trusted, self._run = s, []
                 self.accepted += 1
@@ -67,18 +104,37 @@ class OutlierGate:
             return None
         if self.consistent(self.trusted, s):
             self.trusted = s
-            self._run = []
+            if not self.supervised:
+                self.rival.clear()
             self.accepted += 1
+            self._tell(s, True)
             return s
         self.rejected += 1
-        self._extend_run(s)
-        if len(self._run) >= self.p.reacquire:
+        self._tell(s, False)
+        self._extend(self.rival, s, RIVAL_WINDOW_S)
+        if len(self.rival) >= self.p.reacquire:
+            if self.supervised:
+                self.candidate = s
+                return None
             self.diagnostics.append(
-                f"re-acquired: {len(self._run)} consistent frames at ({s.x:.3f}, {s.y:.3f}) disagree with the "
+                f"re-acquired: {len(self.rival)} consistent frames at ({s.x:.3f}, {s.y:.3f}) disagree with the "
                 f"trusted pose ({self.trusted.x:.3f}, {self.trusted.y:.3f})")
-            self.trusted, self._run = s, []
-            self.reacquired += 1
-            self.rejected -= 1
-            self.accepted += 1
+            self.adopt(s)
             return s
         return None
+
+    def adopt(self, s: PoseSample) -> None:
+        """Trust the rival track from ``s`` on (the re-acquisition)."""
+        self.trusted = s
+        self.rival.clear()
+        self.candidate = None
+        self.reacquired += 1
+        self.rejected -= 1
+        self.accepted += 1
+        self._tell(s, True)
+
+    def rival_track(self, now: float) -> int:
+        """Frames in the rival track if it is still being seen at ``now``, else 0."""
+        if self.rival and now - self.rival[-1].t <= RIVAL_WINDOW_S:
+            return len(self.rival)
+        return 0

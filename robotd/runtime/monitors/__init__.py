@@ -8,13 +8,20 @@ the mission with a reason and a detail. The loop runs them in order and acts on 
 from robotd.runtime.monitors.base import Monitor, Tick, Verdict, end, hold
 from robotd.runtime.monitors.free_space import FreeSpace
 from robotd.runtime.monitors.pose_fresh import FirstPose, StalePose
+from robotd.runtime.monitors.reacquire import Reacquisition
 from robotd.runtime.monitors.timeout import MissionTimeout
 
 __all__ = ["Monitor", "Tick", "Verdict", "end", "hold", "FreeSpace", "FirstPose", "StalePose", "MissionTimeout",
+           "Reacquisition",
            "default_monitors"]
 
 
-def default_monitors(params, world) -> list[Monitor]:  # noqa: ANN001 — LoopParams, World (no import cycle)
-    """The monitors every mission runs, in the order they are checked."""
-    return [MissionTimeout(params.mission_timeout_s), FirstPose(params.startup_timeout_s),
-            StalePose(params.pose_timeout_s, params.resume_after_stale), FreeSpace(world)]
+def default_monitors(params, world, gate=None, source=None) -> list[Monitor]:  # noqa: ANN001 — no import cycle
+    """The monitors every mission runs, in the order they are checked (LoopParams, World, the
+    outlier gate if any, the pose source — which may explain a missing pose)."""
+    mons: list[Monitor] = [MissionTimeout(params.mission_timeout_s),
+                           FirstPose(params.startup_timeout_s, getattr(source, "diagnose_no_pose", None))]
+    if gate is not None:  # before StalePose: a rival track starves the real one, and is decided here
+        mons.append(Reacquisition(gate))
+    mons += [StalePose(params.pose_timeout_s, params.resume_after_stale), FreeSpace(world)]
+    return mons

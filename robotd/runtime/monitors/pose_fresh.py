@@ -2,21 +2,34 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from robotd.runtime.mission import State
 from robotd.runtime.monitors.base import Tick, Verdict, end, hold
 
 
 class FirstPose:
-    """Before the first accepted pose the wheels are held; none by the start-up timeout is a fault."""
+    """Before the first accepted pose the wheels are held; none by the start-up timeout is a fault.
 
-    def __init__(self, startup_timeout_s: float):
+    ``explain`` (a pose source's optional ``diagnose_no_pose()``) says why, in the fault's detail:
+    the address listened on, the object asked for, what was seen instead.
+    """
+
+    def __init__(self, startup_timeout_s: float, explain: Callable[[], str] | None = None):
         self.startup_timeout_s = startup_timeout_s
+        self.explain = explain
 
     def check(self, tick: Tick) -> Verdict | None:
         if tick.pose is not None:
             return None
         if tick.t > self.startup_timeout_s:
-            return end(State.FAULTED, "fault", f"no pose within {self.startup_timeout_s:g} s of start")
+            detail = f"no pose within {self.startup_timeout_s:g} s of start"
+            if self.explain is not None:
+                try:
+                    detail += f": {self.explain()}"
+                except Exception as e:  # noqa: BLE001 — a diagnosis must never hide the fault itself
+                    detail += f" (the source could not say why: {type(e).__name__})"
+            return end(State.FAULTED, "fault", detail)
         return hold("waiting for the first pose")
 
 
