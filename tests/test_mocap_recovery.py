@@ -53,6 +53,15 @@ def test_forged_max_frame_number_does_not_blacklist_the_stream():
     assert src.drops.get("stale (reordered) frame", 0) == 0
 
 
+def test_a_forged_frame_a_little_ahead_counts_only_if_the_gate_accepts_its_pose():
+    src, gate = source_and_gate()
+    for k in range(10):
+        feed(src, gate, dgram(100 + k, 0.5), k * 0.01)
+    # within the normal forward window: handed to the gate, which rejects its pose
+    assert feed(src, gate, dgram(600, 1.5), 0.1) == "rejected"
+    assert [feed(src, gate, dgram(110 + k, 0.5), 0.11 + k * 0.01) for k in range(3)] == ["accepted"] * 3
+
+
 def test_tracker_restart_resynchronises_after_a_short_run():
     src, gate = source_and_gate()
     for k in range(20):
