@@ -67,6 +67,12 @@ class ProgressLine:
         self.tty = sys.stderr.isatty()
         self.last = -1e9
 
+    def event(self, what: str) -> None:
+        """A loop event (stale pose, stream resumed, second track…) on its own line, as it happens;
+        shown even with --quiet: it is why the wheels stopped."""
+        sys.stderr.write(("\r\x1b[K" if self.tty else "") + f"robotd: {what}\n")
+        sys.stderr.flush()
+
     def __call__(self, p) -> None:
         if not self.enabled:
             return

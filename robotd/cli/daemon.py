@@ -83,11 +83,11 @@ def run(
         summary, code = runtime.run_mission(cfg, speed, ProgressLine(not quiet))
     except ConfigError as e:
         raise fail(str(e)) from None
+    if "error" in summary:  # a device that could not be opened: nothing was sent
+        typer.echo(f"robotd: error: {summary['detail']}", err=True)
     if as_json:
         typer.echo(json.dumps(summary))
-    elif "error" in summary:  # a device that could not be opened: nothing was sent
-        typer.echo(f"robotd: error: {summary['detail']}", err=True)
-    else:
+    elif "error" not in summary:
         fp = summary["final_pose"]
         lp = summary["loop"]
         pose = f"({fp['x']:.4f}, {fp['y']:.4f}, {fp['theta_deg']:.2f}°)" if fp else "none received"

@@ -153,6 +153,9 @@ class ControlLoop:
         self.events.append((now, what))
         if self.tel is not None:
             self.tel.event(now, what)
+        show = getattr(self.on_progress, "event", None)  # the CLI's progress line prints events as they happen
+        if show is not None:
+            show(what)
 
     # --- the tick -------------------------------------------------------------------
     def _decide(self, now: float, t_mission: float) -> tuple[float, float] | None:
