@@ -13,8 +13,9 @@ import json
 import math
 import random
 from collections.abc import AsyncIterator
+from pathlib import Path
 
-from robotd.config.schema import ConfigError, Node
+from robotd.config.schema import ConfigError, Node, show
 from robotd.plant.robot import BaseModel, SimRobot
 from robotd.runtime.adapters import AdapterContext, PoseSample
 from robotd.runtime.clock import Clock
@@ -107,20 +108,22 @@ def create_source(opts: Node, ctx: AdapterContext) -> SimPoseSource:
     return SimPoseSource(
         robot,
         ctx.clock,
-        rate_hz=opts.number("rate_hz", 100.0, gt=0),
-        noise_m=opts.number("noise_m", 0.0, ge=0),
-        noise_deg=opts.number("noise_deg", 0.0, ge=0),
-        latency_s=opts.number("latency_s", 0.0, ge=0),
+        rate_hz=opts.number("rate_hz", 100.0, gt=0, le=10000),  # bounded: the source's work per second
+        noise_m=opts.number("noise_m", 0.0, ge=0, le=1),
+        noise_deg=opts.number("noise_deg", 0.0, ge=0, le=180),
+        latency_s=opts.number("latency_s", 0.0, ge=0, le=10),
         seed=ctx.seed,
     )
 
 
 def create_sink(opts: Node, ctx: AdapterContext) -> MockDrive:
     robot = shared_robot(ctx)
-    robot.model = BaseModel(lag_s=opts.number("lag_s", 0.0, ge=0), slip=opts.number("slip", 0.0, ge=0, lt=1))
+    robot.model = BaseModel(lag_s=opts.number("lag_s", 0.0, ge=0, le=10), slip=opts.number("slip", 0.0, ge=0, lt=1))
     record = opts.raw("record", None)
     if record is not None and not isinstance(record, str):
-        raise ConfigError("drive.record", f"expected a file path, got {record!r}")
+        raise ConfigError("drive.record", f"expected a file path, got {show(record)}")
+    if record is not None and not Path(record).parent.is_dir():
+        raise ConfigError("drive.record", f"directory {Path(record).parent} does not exist; create it first")
     return MockDrive(robot, ctx.clock, record)
 
 __all__ = ["BaseModel", "SimRobot", "SimPoseSource", "MockDrive", "create_source", "create_sink", "shared_robot"]

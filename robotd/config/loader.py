@@ -7,13 +7,15 @@ as one line and exits 2.
 from __future__ import annotations
 
 import math
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from robotd.config.schema import ConfigError, Node
+from robotd.config.schema import ConfigError, MultiConfigError, Node, problems_of
 from robotd.control.controller import Controller, ControllerParams
 from robotd.control.field import ReferenceField
 from robotd.control.limits import Limits
@@ -22,6 +24,15 @@ from robotd.control.world import Pose, World
 from robotd.runtime.loop import LoopParams
 from robotd.runtime.outliers import GateParams
 from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
+
+# What a config may hold, so that loading and a run's work stay bounded (#16.1).
+MAX_BYTES = 1 << 20  # a config file
+MAX_DEPTH = 32  # nesting of mappings and lists
+MAX_NODES = 100_000  # scalars and collections after alias expansion
+MAX_SIM_STEPS = 1_000_000  # sim.duration_s / sim.dt
+COORD_M = 1000.0  # |x|, |y| of any point, m
+SIZE_M = (1e-3, 1000.0)  # radii and semi-axes, m
+MAX_OBSTACLES = 200
 
 
 @dataclass(frozen=True)
@@ -67,18 +78,21 @@ class Config:
 
 
 def _pose(n: Node) -> Pose:
-    p = Pose.from_deg(n.number("x"), n.number("y"), n.number("theta_deg"))
+    p = Pose.from_deg(n.number("x", ge=-COORD_M, le=COORD_M), n.number("y", ge=-COORD_M, le=COORD_M),
+                      n.number("theta_deg", ge=-3600, le=3600))
     n.done()
     return p
 
 
 def _shape(n: Node, what: str) -> Shape:
     kind = n.string("type", "circle" if what == "obstacle" else "disk", choices=("circle", "disk", "superellipse"))
-    cx, cy = n.point("center")
+    cx, cy = n.point("center", bound=COORD_M)
+    lo, hi = SIZE_M
     if kind == "superellipse":
-        shape: Shape = Superellipse(cx, cy, n.number("a", gt=0), n.number("b", gt=0), n.integer("n", 2, ge=1, le=10))
+        shape: Shape = Superellipse(cx, cy, n.number("a", ge=lo, le=hi), n.number("b", ge=lo, le=hi),
+                                    n.integer("n", 2, ge=1, le=10))
     else:
-        shape = Circle(cx, cy, n.number("radius", gt=0))
+        shape = Circle(cx, cy, n.number("radius", ge=lo, le=hi))
     n.done()
     return shape
 
@@ -101,7 +115,24 @@ def resolve_lambda(world: World, goal: Pose, kappa: float, setting: float | None
 
 
 def parse(data: Any, path: str = "<config>") -> Config:
-    top = Node(data, "")
+    """The validated config; every problem found in one pass is raised together (one line each)."""
+    errors: list[tuple[str, str]] = []
+    try:
+        cfg = _parse(data, path, errors)
+    except ConfigError as e:
+        errors.extend(problems_of(e))
+        cfg = None
+    except (ArithmeticError, ValueError) as e:  # a number our bounds let through but the maths cannot use
+        errors.append(("", f"{path}: values out of the usable range ({type(e).__name__}); check the magnitudes "
+                           "of world sizes and field gains"))
+        cfg = None
+    if cfg is None or errors:
+        raise ConfigError(*errors[0]) if len(errors) == 1 else MultiConfigError(errors)
+    return cfg
+
+
+def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None:
+    top = Node(data, "", errors)
     robot = top.section("robot")
     robot_id = robot.string("id", "robot1")
     radius = robot.number("radius", 0.0, ge=0)
@@ -109,7 +140,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
 
     w = top.section("world", required=True)
     room = _shape(w.section("room", required=True), "room")
-    obs_nodes = w.items("obstacles")
+    obs_nodes = w.items("obstacles", MAX_OBSTACLES)
     obstacles = tuple(_shape(o, "obstacle") for o in obs_nodes)
     w.done()
     world = World(room, obstacles, radius, tuple(o.path for o in obs_nodes))
@@ -129,52 +160,56 @@ def parse(data: Any, path: str = "<config>") -> Config:
     arr = c.section("arrival")
     hyb = c.section("hybrid")
     params = ControllerParams(
-        k1=c.number("k1", 1.0, gt=0),
-        k2=c.number("k2", 10.0, gt=0),
-        omega_max=c.number("omega_max", 20.0, gt=0),
-        arrive_position_m=arr.number("position_m", 0.02, gt=0),
+        k1=c.number("k1", 1.0, gt=0, le=100),
+        k2=c.number("k2", 10.0, gt=0, le=1000),
+        omega_max=c.number("omega_max", 20.0, gt=0, le=1000),
+        arrive_position_m=arr.number("position_m", 0.02, gt=0, le=10),
         arrive_heading_rad=math.radians(arr.number("heading_deg", 3.0, gt=0, le=180)),
         hybrid=hyb.boolean("enabled", False),
-        a_prime=hyb.number("a_prime", 10.0, gt=0),
-        epsilon=hyb.number("epsilon", 0.05, gt=0),
-        delta_s=hyb.number("delta_s", 0.5, ge=0),
+        a_prime=hyb.number("a_prime", 10.0, gt=0, le=1e6),
+        epsilon=hyb.number("epsilon", 0.05, gt=0, le=10),
+        delta_s=hyb.number("delta_s", 0.5, ge=0, le=100),
     )
     if params.hybrid and params.a_prime <= a:
-        raise ConfigError("controller.hybrid.a_prime", f"must be greater than field.a = {a:g} (a′ ≫ a)")
+        errors.append(("controller.hybrid.a_prime", f"must be greater than field.a = {a:g} (a′ ≫ a)"))
     arr.done()
     hyb.done()
     c.done()
 
     s = top.section("sim")
-    sim = SimParams(s.number("dt", 0.01, gt=0, le=0.1), s.number("duration_s", 20.0, gt=0), s.integer("seed", 0, ge=0))
+    sim = SimParams(s.number("dt", 0.01, ge=1e-4, le=0.1), s.number("duration_s", 20.0, gt=0, le=3600),
+                    s.integer("seed", 0, ge=0, le=2**63 - 1))
+    if sim.duration_s / sim.dt > MAX_SIM_STEPS:
+        errors.append(("sim.dt", f"sim.duration_s / sim.dt = {sim.duration_s / sim.dt:.3g} steps; at most "
+                                 f"{MAX_SIM_STEPS:,}: raise sim.dt or shorten sim.duration_s"))
     s.done()
 
     lim = top.section("limits")
     limits = Limits(
-        v_max=lim.number("v_max", 0.5, gt=0),
-        omega_max=lim.number("omega_max", 3.0, gt=0),
-        accel_max=lim.number("accel_max", 1.0, gt=0),
-        alpha_max=lim.number("alpha_max", 8.0, gt=0),
+        v_max=lim.number("v_max", 0.5, gt=0, le=20),
+        omega_max=lim.number("omega_max", 3.0, gt=0, le=200),
+        accel_max=lim.number("accel_max", 1.0, gt=0, le=1000),
+        alpha_max=lim.number("alpha_max", 8.0, gt=0, le=10000),
     )
     lim.done()
     lp = top.section("loop")
     loop = LoopParams(
         rate_hz=lp.number("rate_hz", 100.0, ge=1, le=2000),
-        pose_timeout_s=lp.number("pose_timeout_s", 0.1, gt=0),
-        startup_timeout_s=lp.number("startup_timeout_s", 2.0, gt=0),
-        mission_timeout_s=lp.number("mission_timeout_s", 60.0, gt=0),
+        pose_timeout_s=lp.number("pose_timeout_s", 0.1, gt=0, le=10),
+        startup_timeout_s=lp.number("startup_timeout_s", 2.0, gt=0, le=600),
+        mission_timeout_s=lp.number("mission_timeout_s", 60.0, gt=0, le=86400),
         resume_after_stale=lp.boolean("resume_after_stale", True),
     )
     lp.done()
     og = top.section("outliers")
     gate: GateParams | None = GateParams(
-        v_max=og.number("v_max", 1.5 * limits.v_max + 0.5, gt=0),
-        omega_max=og.number("omega_max", 1.5 * limits.omega_max + 2.0, gt=0),
-        noise_m=og.number("noise_m", 0.005, ge=0),
-        noise_rad=math.radians(og.number("noise_deg", 1.0, ge=0)),
-        k_sigma=og.number("k_sigma", 4.0, gt=0),
-        confirm=og.integer("confirm_frames", 5, ge=1),
-        reacquire=og.integer("reacquire_frames", 25, ge=2),
+        v_max=og.number("v_max", 1.5 * limits.v_max + 0.5, gt=0, le=100),
+        omega_max=og.number("omega_max", 1.5 * limits.omega_max + 2.0, gt=0, le=1000),
+        noise_m=og.number("noise_m", 0.005, ge=0, le=1),
+        noise_rad=math.radians(og.number("noise_deg", 1.0, ge=0, le=180)),
+        k_sigma=og.number("k_sigma", 4.0, gt=0, le=100),
+        confirm=og.integer("confirm_frames", 5, ge=1, le=100),
+        reacquire=og.integer("reacquire_frames", 25, ge=2, le=1000),
     )
     if not og.boolean("enabled", True):
         gate = None
@@ -194,6 +229,9 @@ def parse(data: Any, path: str = "<config>") -> Config:
         if not zp.is_file():
             raise ConfigError("telemetry.zenoh_config", f"file not found: {zp}")
         zconf = str(zp)
+        zproblem = zenoh_config_problem(zp)
+        if zproblem:
+            errors.append(("telemetry.zenoh_config", zproblem))
     telemetry = BusSettings(
         enabled=tn.boolean("enabled", True),
         mode=tn.string("mode", "peer", choices=("peer", "client", "router")),
@@ -205,6 +243,10 @@ def parse(data: Any, path: str = "<config>") -> Config:
         queue_size=tn.integer("queue_size", 10000, ge=10),
     )
     tn.done()
+    if telemetry.enabled and telemetry.record:
+        dproblem = log_dir_problem(Path(telemetry.log_dir))
+        if dproblem:
+            errors.append(("telemetry.log_dir", dproblem))
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)
@@ -212,6 +254,8 @@ def parse(data: Any, path: str = "<config>") -> Config:
         raw.setdefault("type", default)
         adapters[name] = raw
     top.done()
+    if errors:  # the checks below need sound values
+        return None
 
     points = {"goal": goal}
     if start is not None:
@@ -224,31 +268,125 @@ def parse(data: Any, path: str = "<config>") -> Config:
                   adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry)
 
 
-class MultiConfigError(ConfigError):
-    """Several independent world problems, one line each."""
+def zenoh_config_problem(p: Path) -> str | None:
+    """Why Zenoh would refuse this config file (one line), or None. Read through :func:`read_text`
+    first, so a FIFO or a huge file is refused like a robotd config."""
+    import zenoh
 
-    def __init__(self, problems: list[tuple[str, str]]):
-        super().__init__(*problems[0])
-        self.problems = problems
-
-    def __str__(self) -> str:
-        return "\n".join(f"{p}: {m}" for p, m in self.problems)
-
-
-def load(path: str | Path) -> Config:
-    p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        read_text(p)
+    except ConfigError as e:
+        return e.message
+    try:
+        zenoh.Config.from_file(str(p))
+    except Exception as e:  # noqa: BLE001 — zenoh raises ZError, but any refusal is the file's fault
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+        why = next((ln[1:].strip() for ln in lines if ln.startswith("=")), lines[0] if lines else type(e).__name__)
+        where = next((ln for ln in lines if ln.startswith("-->")), "")
+        return f"{p}: not a valid Zenoh JSON5 config{' at ' + where[3:].strip() if where else ''}: " \
+               f"{why.split(' at /')[0][:120]}"
+    return None
+
+
+def log_dir_problem(d: Path) -> str | None:
+    """A log directory that cannot be created: something on its path is not a directory."""
+    for q in (d, *d.parents):
+        if q.exists():
+            return None if q.is_dir() else f"{q} is not a directory, so {d} cannot hold logs"
+    return None
+
+
+def read_text(p: Path) -> str:
+    """The file's text: a regular file of at most MAX_BYTES, valid UTF-8. A FIFO or device is
+    refused before it is read (opening non-blocking: a FIFO without a writer does not hang)."""
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise ConfigError("", f"config file not found: {p}") from None
     except OSError as e:
         raise ConfigError("", f"cannot read config {p}: {e.strerror}") from None
     try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise ConfigError("", f"{p} is a directory; give a YAML config file")
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError("", f"{p} is not a regular file (a FIFO, socket or device); give a YAML config file")
+        if st.st_size > MAX_BYTES:
+            raise ConfigError("", f"{p} is {st.st_size:,} bytes; a config is at most {MAX_BYTES:,}")
+        data = os.read(fd, MAX_BYTES + 1)
+    except OSError as e:
+        raise ConfigError("", f"cannot read config {p}: {e.strerror}") from None
+    finally:
+        os.close(fd)
+    if len(data) > MAX_BYTES:
+        raise ConfigError("", f"{p} is over {MAX_BYTES:,} bytes; a config is at most that")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise ConfigError("", f"{p}: not UTF-8 text (byte 0x{data[e.start]:02x} at line {line}); "
+                              "save it as UTF-8") from None
+
+
+def _yaml_error(p: Path, e: yaml.YAMLError) -> ConfigError:
+    mark = getattr(e, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    problem = str(getattr(e, "problem", None) or e).splitlines()[0][:120]
+    return ConfigError("", f"{p}: not valid YAML{where}: {problem}")
+
+
+def _check_shape(p: Path, text: str) -> None:
+    """Bounded nesting (before the recursive composer sees it) and bounded size after alias expansion
+    (an alias bomb is tiny as text and huge as values)."""
+    depth = 0
+    for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = ev.start_mark.line + 1 if ev.start_mark else 0
+                raise ConfigError("", f"{p}: nested more than {MAX_DEPTH} levels deep (line {line})")
+        elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
+    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    if root is None:
+        return
+    size: dict[int, int] = {}  # expanded size of each node, by id: shared nodes are counted once per use
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    on_path: set[int] = set()
+    while stack:
+        node, children_done = stack.pop()
+        k = id(node)
+        if isinstance(node, yaml.ScalarNode):
+            size[k] = 1
+            continue
+        kids = [c for pair in node.value for c in pair] if isinstance(node, yaml.MappingNode) else node.value
+        if children_done:
+            on_path.discard(k)
+            size[k] = 1 + sum(size[id(c)] for c in kids)
+            if size[k] > MAX_NODES:
+                raise ConfigError("", f"{p}: expands to more than {MAX_NODES:,} values (YAML aliases?); "
+                                      "write the values out or simplify")
+            continue
+        if k in size:
+            continue
+        if k in on_path:
+            raise ConfigError("", f"{p}: a YAML alias refers to itself")
+        on_path.add(k)
+        stack.append((node, True))
+        stack.extend((c, False) for c in kids if id(c) not in size)
+
+
+def load(path: str | Path) -> Config:
+    p = Path(path)
+    text = read_text(p)
+    try:
+        _check_shape(p, text)
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError("", f"{p}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+        raise _yaml_error(p, e) from None
+    except (ValueError, OverflowError, RecursionError) as e:  # e.g. an integer of more than 4300 digits
+        raise ConfigError("", f"{p}: a value YAML cannot represent ({type(e).__name__}); check the numbers") \
+            from None
     return parse(data, str(p))
 
 

@@ -8,12 +8,13 @@ got -1`` with no new dependency.
 from __future__ import annotations
 
 import math
+import reprlib
 from typing import Any
 
 _REQUIRED: Any = object()
 
 
-__all__ = ["ConfigError", "Node", "check_number"]
+__all__ = ["ConfigError", "MultiConfigError", "Node", "check_number", "check_integer", "show"]
 
 
 class ConfigError(Exception):
@@ -25,22 +26,70 @@ class ConfigError(Exception):
         self.message = message
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 2, 30, 30, 30
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
+
+
 def _show(v: Any) -> str:
-    s = repr(v)
+    """A short rendering of any config value: never builds the full repr of a big or deeply
+    shared value (an alias bomb), nor the digits of a huge integer."""
+    if isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 128:
+        return f"an integer of about {int(v.bit_length() * 0.30103)} digits"
+    s = _REPR.repr(v)
     return s if len(s) <= 40 else s[:37] + "..."
 
 
-class Node:
-    """One mapping in the config; remembers which keys were read so leftovers are typos."""
+show = _show  # for adapters' own messages
 
-    def __init__(self, data: Any, path: str):
+
+class MultiConfigError(ConfigError):
+    """Several independent problems, one line each."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        super().__init__(*problems[0])
+        self.problems = problems
+
+    def __str__(self) -> str:
+        return "\n".join(f"{p}: {m}" if p else m for p, m in self.problems)
+
+
+def problems_of(e: ConfigError) -> list[tuple[str, str]]:
+    return list(e.problems) if isinstance(e, MultiConfigError) else [(e.path, e.message)]
+
+
+class Node:
+    """One mapping in the config; remembers which keys were read so leftovers are typos.
+
+    With ``errors`` (a list shared by the whole tree) the reader *collects*: a bad field is
+    recorded and its default (or a harmless placeholder) returned, so one pass reports every
+    problem; the caller raises :class:`MultiConfigError` at the end. Without it, the first
+    problem raises.
+    """
+
+    def __init__(self, data: Any, path: str, errors: list[tuple[str, str]] | None = None):
+        self.errors = errors
         if data is None:
             data = {}
         if not isinstance(data, dict):
-            raise ConfigError(path or "(top level)", f"expected a mapping, got {_show(data)}")
+            self._fail(ConfigError(path or "(top level)", f"expected a mapping, got {_show(data)}"))
+            data = {}
         self.data = data
         self.path = path
         self._seen: set[str] = set()
+
+    def _fail(self, e: ConfigError) -> None:
+        if self.errors is None:
+            raise e
+        self.errors.extend(problems_of(e))
+
+    def guard(self, read, placeholder: Any) -> Any:  # noqa: ANN001 — a zero-argument callable
+        """``read()``, or in collecting mode its error recorded and ``placeholder`` returned."""
+        try:
+            return read()
+        except ConfigError as e:
+            self._fail(e)
+            return placeholder
 
     def _p(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
@@ -56,9 +105,29 @@ class Node:
             return default
         return self.data[key]
 
+    def _value(self, key: str, default: Any, check, placeholder: Any) -> Any:  # noqa: ANN001
+        if self.errors is None:
+            return check(self.raw(key, default))
+        try:
+            return check(self.raw(key, default))
+        except ConfigError as e:
+            self._fail(e)
+            return placeholder if default is _REQUIRED else self._fallback(default, check, placeholder)
+
+    @staticmethod
+    def _fallback(default: Any, check, placeholder: Any) -> Any:  # noqa: ANN001
+        try:
+            return check(default)
+        except ConfigError:
+            return placeholder
+
     def section(self, key: str, required: bool = False) -> Node:
-        v = self.raw(key, _REQUIRED if required else None)
-        return Node(v, self._p(key))
+        try:
+            v = self.raw(key, _REQUIRED if required else None)
+        except ConfigError as e:
+            self._fail(e)
+            v = None
+        return Node(v, self._p(key), self.errors)
 
     def number(
         self,
@@ -70,51 +139,72 @@ class Node:
         lt: float | None = None,
         le: float | None = None,
     ) -> float:
-        v = self.raw(key, default)
-        return check_number(v, self._p(key), gt=gt, ge=ge, lt=lt, le=le)
+        p = self._p(key)
+        placeholder = next((b for b in (ge, le) if b is not None), 1.0)
+        return self._value(key, default, lambda v: check_number(v, p, gt=gt, ge=ge, lt=lt, le=le), placeholder)
 
     def integer(self, key: str, default: Any = _REQUIRED, *, ge: int | None = None, le: int | None = None) -> int:
-        v = self.raw(key, default)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ConfigError(self._p(key), f"expected an integer, got {_show(v)}")
-        if ge is not None and v < ge:
-            raise ConfigError(self._p(key), f"expected an integer ≥ {ge}, got {v}")
-        if le is not None and v > le:
-            raise ConfigError(self._p(key), f"expected an integer ≤ {le}, got {v}")
-        return v
+        p = self._p(key)
+        placeholder = ge if ge is not None else (le if le is not None else 1)
+        return self._value(key, default, lambda v: check_integer(v, p, ge=ge, le=le), placeholder)
 
     def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
-        v = self.raw(key, default)
-        if not isinstance(v, bool):
-            raise ConfigError(self._p(key), f"expected true or false, got {_show(v)}")
-        return v
+        p = self._p(key)
+
+        def check(v: Any) -> bool:
+            if not isinstance(v, bool):
+                raise ConfigError(p, f"expected true or false, got {_show(v)}")
+            return v
+
+        return self._value(key, default, check, False)
 
     def string(self, key: str, default: Any = _REQUIRED, choices: tuple[str, ...] | None = None) -> str:
-        v = self.raw(key, default)
-        if not isinstance(v, str) or not v:
-            raise ConfigError(self._p(key), f"expected a non-empty string, got {_show(v)}")
-        if choices is not None and v not in choices:
-            raise ConfigError(self._p(key), f"expected one of {', '.join(choices)}; got {_show(v)}")
-        return v
-
-    def point(self, key: str, default: Any = _REQUIRED) -> tuple[float, float]:
-        v = self.raw(key, default)
         p = self._p(key)
-        if not isinstance(v, (list, tuple)) or len(v) != 2:
-            raise ConfigError(p, f"expected a point [x, y], got {_show(v)}")
-        return (check_number(v[0], f"{p}[0]"), check_number(v[1], f"{p}[1]"))
 
-    def items(self, key: str) -> list[Node]:
-        v = self.raw(key, [])
-        if not isinstance(v, list):
-            raise ConfigError(self._p(key), f"expected a list, got {_show(v)}")
-        return [Node(item, f"{self._p(key)}[{i}]") for i, item in enumerate(v)]
+        def check(v: Any) -> str:
+            if not isinstance(v, str) or not v:
+                raise ConfigError(p, f"expected a non-empty string, got {_show(v)}")
+            if len(v) > MAX_STRING:
+                raise ConfigError(p, f"a string of {len(v)} characters; at most {MAX_STRING}")
+            if choices is not None and v not in choices:
+                raise ConfigError(p, f"expected one of {', '.join(choices)}; got {_show(v)}")
+            return v
+
+        return self._value(key, default, check, choices[0] if choices else "?")
+
+    def point(self, key: str, default: Any = _REQUIRED, *, bound: float | None = None) -> tuple[float, float]:
+        p = self._p(key)
+        lim = {} if bound is None else {"ge": -bound, "le": bound}
+
+        def check(v: Any) -> tuple[float, float]:
+            if not isinstance(v, (list, tuple)) or len(v) != 2:
+                raise ConfigError(p, f"expected a point [x, y], got {_show(v)}")
+            return (check_number(v[0], f"{p}[0]", **lim), check_number(v[1], f"{p}[1]", **lim))
+
+        return self._value(key, default, check, (0.0, 0.0))
+
+    def items(self, key: str, max_items: int | None = None) -> list[Node]:
+        p = self._p(key)
+
+        def check(v: Any) -> list:
+            if not isinstance(v, list):
+                raise ConfigError(p, f"expected a list, got {_show(v)}")
+            if max_items is not None and len(v) > max_items:
+                raise ConfigError(p, f"{len(v)} entries; at most {max_items}")
+            return v
+
+        return [Node(item, f"{p}[{i}]", self.errors) for i, item in enumerate(self._value(key, [], check, []))]
 
     def done(self) -> None:
         extra = sorted(set(self.data) - self._seen, key=str)
         if extra:
             known = ", ".join(sorted(self._seen)) or "none"
-            raise ConfigError(self._p(str(extra[0])), f"unknown field (known fields here: {known})")
+            for k in extra[: 1 if self.errors is None else 20]:
+                self._fail(ConfigError(self._p(_show(k) if not isinstance(k, str) else k[:60]),
+                                       f"unknown field (known fields here: {known})"))
+
+
+MAX_STRING = 4096  # characters in any string field
 
 
 def check_number(
@@ -126,11 +216,29 @@ def check_number(
     lt: float | None = None,
     le: float | None = None,
 ) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(path, f"expected a finite number, got {_show(v)}")
-    v = float(v)
-    for bound, ok, sym in ((gt, lambda b: v > b, ">"), (ge, lambda b: v >= b, "≥"),
-                           (lt, lambda b: v < b, "<"), (le, lambda b: v <= b, "≤")):
+    try:
+        f = float(v)
+    except OverflowError:  # an integer beyond any float
+        raise ConfigError(path, f"expected a finite number, got {_show(v)}") from None
+    if not math.isfinite(f):
+        raise ConfigError(path, f"expected a finite number, got {_show(v)}")
+    for bound, ok, sym in ((gt, lambda b: f > b, ">"), (ge, lambda b: f >= b, "≥"),
+                           (lt, lambda b: f < b, "<"), (le, lambda b: f <= b, "≤")):
         if bound is not None and not ok(bound):
-            raise ConfigError(path, f"expected a number {sym} {bound:g}, got {v:g}")
+            raise ConfigError(path, f"expected a number {sym} {bound:g}, got {f:g}")
+    return f
+
+
+def check_integer(v: Any, path: str, *, ge: int | None = None, le: int | None = None) -> int:
+    """An integer; a float with an integral value (``624.0``) is one too."""
+    if isinstance(v, float) and math.isfinite(v) and v.is_integer():
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(path, f"expected an integer, got {_show(v)}")
+    if ge is not None and v < ge:
+        raise ConfigError(path, f"expected an integer ≥ {ge}, got {_show(v)}")
+    if le is not None and v > le:
+        raise ConfigError(path, f"expected an integer ≤ {le}, got {_show(v)}")
     return v
