@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import serial
 
-from robotd.config.schema import ConfigError, Node
+from robotd.config.schema import Node
 from robotd.runtime.adapters import AdapterContext
 
 PROMPT = b"\r\n>"
@@ -307,7 +307,7 @@ def kinematics(opts: Node) -> Kinematics:
     )
     for name in ("sign_1", "sign_2"):
         if getattr(k, name) == 0:
-            raise ConfigError(f"{opts.path}.{name}", "channel signs are +1 or −1, got 0")
+            opts.problem(f"{opts.path}.{name}", "channel signs are +1 or −1, got 0")
     return k
 
 

@@ -33,7 +33,7 @@ import struct
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 
-from robotd.config.schema import ConfigError, Node
+from robotd.config.schema import ConfigError, Node, show
 from robotd.runtime.adapters import AdapterContext, DeviceError, PoseSample
 from robotd.runtime.clock import Clock
 
@@ -360,22 +360,25 @@ def parse_hostport(text: str, path: str) -> tuple[str, int]:
 
 
 def create_source(opts: Node, ctx: AdapterContext) -> ViconUdpSource:
-    host, port = parse_hostport(opts.string("bind", "127.0.0.1:51001"), f"{opts.path}.bind")
+    host, port = opts.guard(lambda: parse_hostport(opts.string("bind", "127.0.0.1:51001"), f"{opts.path}.bind"),
+                            ("127.0.0.1", 51001))
     name = opts.string("object")
     if len(name.encode()) > 24:
-        raise ConfigError(f"{opts.path}.object", "Vicon object names are at most 24 bytes")
+        opts.problem(f"{opts.path}.object", "Vicon object names are at most 24 bytes")
     allowed_raw = opts.raw("allow_from", ["127.0.0.0/8", "::1/128"])
-    if not isinstance(allowed_raw, list) or not allowed_raw:
-        raise ConfigError(f"{opts.path}.allow_from", "expected a non-empty list of addresses or networks")
     allowed = []
+    if not isinstance(allowed_raw, list) or not allowed_raw or len(allowed_raw) > 256:
+        opts.problem(f"{opts.path}.allow_from", "expected a non-empty list of addresses or networks (at most 256)")
+        allowed_raw = []
     for i, a in enumerate(allowed_raw):
         try:
-            allowed.append(ipaddress.ip_network(str(a), strict=False))
+            allowed.append(ipaddress.ip_network(a if isinstance(a, str) else "?", strict=False))
         except ValueError:
-            raise ConfigError(f"{opts.path}.allow_from[{i}]", f"not an IP address or network: {a!r}") from None
+            opts.problem(f"{opts.path}.allow_from[{i}]", f"not an IP address or network: {show(a)}")
     t = opts.section("mocap_to_world")
-    xf = MocapTransform(t.number("x", 0.0), t.number("y", 0.0), math.radians(t.number("yaw_deg", 0.0)),
-                        t.number("scale", 0.001, gt=0))
+    xf = MocapTransform(t.number("x", 0.0, ge=-1e3, le=1e3), t.number("y", 0.0, ge=-1e3, le=1e3),
+                        math.radians(t.number("yaw_deg", 0.0, ge=-360, le=360)),
+                        t.number("scale", 0.001, gt=0, le=1e3))
     t.done()
     resync = opts.integer("resync_frames", 5, ge=2, le=1000)
     return ViconUdpSource(ctx.clock, host, port, name, allowed, xf, field=opts.path, resync_frames=resync)

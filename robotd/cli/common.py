@@ -41,6 +41,14 @@ def load_config(path: Path, **kw) -> config_mod.Config:
         raise fail(str(e)) from None
 
 
+def load_data(path: Path):  # noqa: ANN201 — the YAML document, any type
+    """The config file's YAML, read within robotd's bounds; errors as `robotd: error:` lines."""
+    try:
+        return config_mod.load_data(path)
+    except ConfigError as e:
+        raise fail(str(e)) from None
+
+
 def stamp() -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
 

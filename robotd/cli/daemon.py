@@ -79,10 +79,17 @@ def run(
             cfg = config_mod.with_goal(cfg, Pose.from_deg(*parse_goal(goal)))
         except ConfigError as e:
             raise fail(str(e)) from None
+    from robotd.offline.check import world_warnings
+
+    warnings = world_warnings(cfg)  # the world as `robotd check` sees it (coarser): warn, do not refuse
+    for w in warnings:
+        typer.echo(f"robotd: warning: world: {w}", err=True)
     try:
         summary, code = runtime.run_mission(cfg, speed, ProgressLine(not quiet))
     except ConfigError as e:
         raise fail(str(e)) from None
+    if warnings:
+        summary["warnings"] = warnings
     if "error" in summary:  # a device that could not be opened: nothing was sent
         typer.echo(f"robotd: error: {summary['detail']}", err=True)
     if as_json:

@@ -16,6 +16,7 @@ from robotd.cli.common import (
     app,
     fail,
     load_config,
+    load_data,
     stamp,
 )
 
@@ -97,9 +98,20 @@ def check(config: ConfigArg, as_json: JsonOpt = False) -> None:
     Suggests a κ or λ that passes when one is too small.
     Exit 0 valid, 1 world problems found, 2 bad config.
     """
-    from robotd.offline.check import run_check
+    from robotd.config import loader
+    from robotd.config.schema import ConfigError, problems_of
+    from robotd.offline.check import adapter_problems, run_check
 
-    cfg = load_config(config)
+    data = load_data(config)
+    problems: list[tuple[str, str]] = []
+    cfg = None
+    try:
+        cfg = loader.parse(data, str(config))
+    except ConfigError as e:
+        problems += problems_of(e)
+    problems += adapter_problems(data, cfg)
+    if problems or cfg is None:  # every config problem at once, one line each
+        raise fail("\n".join(f"{p}: {m}" if p else m for p, m in problems))
     r = run_check(cfg)
     if as_json:
         typer.echo(json.dumps(r))

@@ -376,18 +376,22 @@ def _check_shape(p: Path, text: str) -> None:
         stack.extend((c, False) for c in kids if id(c) not in size)
 
 
-def load(path: str | Path) -> Config:
+def load_data(path: str | Path) -> Any:
+    """The config file's YAML document, read within the bounds above (not yet validated)."""
     p = Path(path)
     text = read_text(p)
     try:
         _check_shape(p, text)
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as e:
         raise _yaml_error(p, e) from None
     except (ValueError, OverflowError, RecursionError) as e:  # e.g. an integer of more than 4300 digits
         raise ConfigError("", f"{p}: a value YAML cannot represent ({type(e).__name__}); check the numbers") \
             from None
-    return parse(data, str(p))
+
+
+def load(path: str | Path) -> Config:
+    return parse(load_data(path), str(path))
 
 
 def with_goal(cfg: Config, goal: Pose, path: str = "--goal") -> Config:

@@ -7,6 +7,7 @@ got -1`` with no new dependency.
 
 from __future__ import annotations
 
+import difflib
 import math
 import reprlib
 from typing import Any
@@ -82,6 +83,10 @@ class Node:
         if self.errors is None:
             raise e
         self.errors.extend(problems_of(e))
+
+    def problem(self, path: str, message: str) -> None:
+        """Report a problem found by hand (a cross-field rule): raised, or recorded when collecting."""
+        self._fail(ConfigError(path, message))
 
     def guard(self, read, placeholder: Any) -> Any:  # noqa: ANN001 — a zero-argument callable
         """``read()``, or in collecting mode its error recorded and ``placeholder`` returned."""
@@ -200,8 +205,10 @@ class Node:
         if extra:
             known = ", ".join(sorted(self._seen)) or "none"
             for k in extra[: 1 if self.errors is None else 20]:
-                self._fail(ConfigError(self._p(_show(k) if not isinstance(k, str) else k[:60]),
-                                       f"unknown field (known fields here: {known})"))
+                name = k[:60] if isinstance(k, str) else _show(k)
+                near = difflib.get_close_matches(name, sorted(self._seen), 1)
+                hint = f"did you mean {near[0]}? " if near else ""
+                self._fail(ConfigError(self._p(name), f"unknown field ({hint}known fields here: {known})"))
 
 
 MAX_STRING = 4096  # characters in any string field

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 
 from robotd.config import Config
+from robotd.config.schema import ConfigError, Node, problems_of
 from robotd.control.navigation import Potential
 from robotd.control.world import World
 
@@ -182,3 +183,67 @@ def run_check(cfg: Config) -> dict:
 
 
 
+
+
+# --- adapter sections: what `run` would refuse, found without opening any device ----------------
+
+ADAPTER_SECTIONS = (("pose_source", "sim"), ("drive", "mock"))
+
+
+def adapter_problems(data: object, cfg: Config | None = None) -> list[tuple[str, str]]:
+    """Every problem in the ``pose_source`` and ``drive`` sections, as their adapters see them.
+
+    Each factory is called as ``run`` calls it — never ``open()``: a factory only reads its
+    options (the adapter Protocol's contract), so no port, socket or file is touched. Works from
+    the raw YAML too (``cfg`` None: the rest of the config has problems of its own), so one pass
+    reports everything.
+    """
+    from robotd.runtime import adapters
+    from robotd.runtime.adapters import AdapterContext
+    from robotd.runtime.clock import ScaledClock
+
+    top = data if isinstance(data, dict) else {}
+    ctx = AdapterContext(clock=ScaledClock(), start=cfg.start if cfg else None, seed=cfg.sim.seed if cfg else 0,
+                         loop_rate_hz=cfg.loop.rate_hz if cfg else 100.0, shared={})
+    out: list[tuple[str, str]] = []
+    for name, default in ADAPTER_SECTIONS:
+        section = top.get(name)
+        if section is not None and not isinstance(section, dict):
+            continue  # the config reader reports it
+        options = dict(section or {})
+        options.setdefault("type", default)
+        errors: list[tuple[str, str]] = []
+        group = adapters.POSE_SOURCES if name == "pose_source" else adapters.DRIVE_SINKS
+        try:
+            adapters.create(group, Node(options, name, errors), ctx)
+        except ConfigError as e:
+            errors.extend(problems_of(e))
+        except Exception as e:  # noqa: BLE001 — a third-party factory's bug is still a problem with this section
+            errors.append((name, f"the {options['type']!r} adapter refused these options: {type(e).__name__}"))
+        out += [e for e in errors if e not in out]
+    return out
+
+
+def world_warnings(cfg: Config) -> list[str]:
+    """A quicker `check` for `robotd run`'s start-up: the same tests on coarser grids (about a
+    quarter of the work), no suggestions. It can miss what `robotd check` finds; it never moves
+    anything, so a miss costs a warning, not safety (the monitors still stop the wheels)."""
+    from robotd.control.starworld import rises_to_boundaries
+
+    world, goal = cfg.world, cfg.goal
+    pot = world.potential(goal, cfg.kappa, cfg.lam, cfg.rho0)
+    out: list[str] = []
+    mdet, where = min_det_dh(pot, world, n=40)
+    if not mdet > 0:
+        out.append(f"the room-to-disk map folds (det Dh = {mdet:.3g}); run `robotd check` for a field.lambda")
+    rises, _ = rises_to_boundaries(pot, world.near_boundary(), world.in_free_space)
+    if not rises:
+        out.append("φ falls towards a boundary; run `robotd check`")
+    cps = critical_points(pot, world, (goal.x, goal.y), n=30)
+    bad = [c for c in cps if not c.is_goal and c.kind != "saddle"]
+    for c in bad[:5]:
+        out.append(f"φ has a {c.kind} at ({c.x:.3f}, {c.y:.3f}) besides the goal: the robot may stop there; "
+                   "run `robotd check` for a field.kappa")
+    if cps and cps[0].kind != "minimum":
+        out.append(f"the goal is a {cps[0].kind} of φ, not its minimum")
+    return out
