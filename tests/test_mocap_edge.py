@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from helpers import CLI, ROOT, robotd
+
 from robotd import config
 from robotd.runtime import assemble as runtime
 from robotd.runtime.adapters import DeviceError

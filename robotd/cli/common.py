@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
+import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -28,9 +31,40 @@ def _root() -> None:
     """Run `robotd COMMAND --help` for the options of each command."""
 
 
+def _command_params() -> dict:
+    """The running command's parameters (typer keeps click's context stack in its own copy of click)."""
+    for name in ("typer._click.globals", "click"):
+        try:
+            mod = importlib.import_module(name)
+            ctx = mod.get_current_context(silent=True)
+        except (ImportError, AttributeError):
+            continue
+        if ctx is not None:
+            return ctx.params
+    return {}
+
+
+FIELD = re.compile(r"(--)?[A-Za-z_][\w.\[\]-]*$")
+MAX_ERROR_LINES = 50  # a config with more problems is shown in part (the rest counted)
+
+
 def fail(message: str, code: int = EXIT_USAGE) -> typer.Exit:
-    for line in message.splitlines():
+    """One `robotd: error:` line per problem on stderr; under a command's --json, also one JSON
+    object on stdout (``{"error", "problems": [{"field", "message"}]}``) so scripts always get one."""
+    lines = message.splitlines() or [""]
+    shown = lines[:MAX_ERROR_LINES]
+    if len(lines) > MAX_ERROR_LINES:
+        shown.append(f"... and {len(lines) - MAX_ERROR_LINES} more problems")
+    for line in shown:
         typer.echo(f"robotd: error: {line}", err=True)
+    if _command_params().get("as_json"):
+        problems = []
+        for line in shown:
+            path, sep, msg = line.partition(": ")
+            ok = sep and FIELD.match(path)  # "field.path: message"; else the whole line is the message
+            problems.append({"field": path if ok else "", "message": msg if ok else line})
+        typer.echo(json.dumps({"error": "usage" if code == EXIT_USAGE else "failed", "exit_code": code,
+                               "problems": problems}))
     return typer.Exit(code)
 
 

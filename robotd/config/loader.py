@@ -29,7 +29,7 @@ from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
 MAX_BYTES = 1 << 20  # a config file
 MAX_DEPTH = 32  # nesting of mappings and lists
 MAX_NODES = 100_000  # scalars and collections after alias expansion
-MAX_SIM_STEPS = 1_000_000  # sim.duration_s / sim.dt
+MAX_SIM_STEPS = 200_000  # sim.duration_s / sim.dt: a sim ends within minutes
 COORD_M = 1000.0  # |x|, |y| of any point, m
 SIZE_M = (1e-3, 1000.0)  # radii and semi-axes, m
 MAX_OBSTACLES = 200
