@@ -63,11 +63,12 @@ def structural(draw):
         parent = _parent(tree, path)
         kind = draw(st.sampled_from(["replace", "replace", "replace", "delete", "unknown"]))
         if kind == "replace":
-            parent[path[-1]] = draw(HOSTILE)
+            parent[path[-1]] = copy.deepcopy(draw(HOSTILE))
         elif kind == "delete":
             del parent[path[-1]]
         elif isinstance(parent, dict):
-            parent[draw(st.sampled_from(["typo_field", "wheel_diameter", "radius ", "rate"]))] = draw(HOSTILE)
+            key = draw(st.sampled_from(["typo_field", "wheel_diameter", "radius ", "rate"]))
+            parent[key] = copy.deepcopy(draw(HOSTILE))
     try:
         text = yaml.safe_dump(tree, sort_keys=False, allow_unicode=True)
     except (yaml.YAMLError, ValueError, OverflowError):

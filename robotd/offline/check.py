@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from robotd.config import Config
 from robotd.config.schema import ConfigError, Node, problems_of
 from robotd.control.navigation import Potential
-from robotd.control.world import World
+from robotd.control.world import Pose, World
 
 KAPPA_MAX = 20.0
 
@@ -203,7 +203,9 @@ def adapter_problems(data: object, cfg: Config | None = None) -> list[tuple[str,
     from robotd.runtime.clock import ScaledClock
 
     top = data if isinstance(data, dict) else {}
-    ctx = AdapterContext(clock=ScaledClock(), start=cfg.start if cfg else None, seed=cfg.sim.seed if cfg else 0,
+    # a start pose only matters to `run` (which says so itself): the options are checked with any
+    start = (cfg.start or cfg.goal) if cfg else Pose(0.0, 0.0, 0.0)
+    ctx = AdapterContext(clock=ScaledClock(), start=start, seed=cfg.sim.seed if cfg else 0,
                          loop_rate_hz=cfg.loop.rate_hz if cfg else 100.0, shared={})
     out: list[tuple[str, str]] = []
     for name, default in ADAPTER_SECTIONS:
