@@ -1,0 +1,118 @@
+"""Long config fuzz run (the CI test, tests/test_config_fuzz.py, runs ~2,000 cases).
+
+    python bench/fuzz_configs.py --examples 20000 [--check-every 20] [--cli 50] [--seed 1]
+
+Mutates every shipped config (tests/fuzz_configs.py), loads and validates each in-process (adapter
+sections included), runs the world check on every N-th valid one, and a few through the CLI
+(`check`, `sim`). Reports counts, the slowest load/check, and every failure: an exception other
+than ConfigError, a run over the bound, or (CLI) an exit outside {0, 1, 2}, a traceback, or not
+exactly one JSON object with --json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+from fuzz_configs import CONFIGS  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+
+from robotd.config import loader  # noqa: E402
+from robotd.config.schema import ConfigError  # noqa: E402
+from robotd.offline.check import adapter_problems, run_check  # noqa: E402
+
+LOAD_BOUND_S, CHECK_BOUND_S, CLI_BOUND_S = 5.0, 60.0, 300.0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--examples", type=int, default=20000)
+    ap.add_argument("--check-every", type=int, default=20)
+    ap.add_argument("--cli", type=int, default=50, help="cases also run through `robotd check` and `robotd sim`")
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="robotd-fuzz-"))
+    path = tmp / "fuzzed.yaml"
+    stats = {"cases": 0, "valid": 0, "refused": 0, "checked": 0, "failures": [], "slowest_load_s": 0.0,
+             "slowest_check_s": 0.0, "cli_runs": 0}
+    cli_picks = set(random.Random(a.seed).sample(range(a.examples), min(a.cli, a.examples)))
+    t_start = time.perf_counter()
+
+    @settings(max_examples=a.examples, deadline=None, database=None, derandomize=False,
+              suppress_health_check=list(HealthCheck))
+    @given(CONFIGS)
+    def one(case):
+        k = stats["cases"]
+        stats["cases"] += 1
+        name, data = case
+        path.write_bytes(data)
+        t0 = time.perf_counter()
+        try:
+            raw = loader.load_data(path)
+            cfg = None
+            try:
+                cfg = loader.parse(raw, str(path))
+            except ConfigError:
+                pass
+            probs = adapter_problems(raw, cfg)
+            ok = cfg is not None and not probs
+        except ConfigError:
+            ok = False
+        except Exception:  # noqa: BLE001 — exactly what the fuzzer looks for
+            stats["failures"].append({"base": name, "data": data[:300].decode("utf-8", "replace"),
+                                      "error": traceback.format_exc(limit=3)})
+            return
+        dt = time.perf_counter() - t0
+        stats["slowest_load_s"] = max(stats["slowest_load_s"], dt)
+        if dt > LOAD_BOUND_S:
+            stats["failures"].append({"base": name, "error": f"load took {dt:.1f} s"})
+        stats["valid" if ok else "refused"] += 1
+        if ok and k % a.check_every == 0:
+            t0 = time.perf_counter()
+            try:
+                run_check(cfg)
+            except Exception:  # noqa: BLE001
+                stats["failures"].append({"base": name, "error": traceback.format_exc(limit=3)})
+            dt = time.perf_counter() - t0
+            stats["checked"] += 1
+            stats["slowest_check_s"] = max(stats["slowest_check_s"], dt)
+            if dt > CHECK_BOUND_S:
+                stats["failures"].append({"base": name, "error": f"check took {dt:.1f} s"})
+        if k in cli_picks:
+            for args in (["check", str(path), "--json"],
+                         ["sim", str(path), "--json", "--no-plot", "--out-dir", str(tmp)]):
+                stats["cli_runs"] += 1
+                try:
+                    r = subprocess.run([sys.executable, "-m", "robotd.cli", *args], capture_output=True, text=True,
+                                       timeout=CLI_BOUND_S)
+                except subprocess.TimeoutExpired:
+                    stats["failures"].append({"base": name, "error": f"{args[0]} over {CLI_BOUND_S:g} s"})
+                    continue
+                bad = r.returncode not in (0, 1, 2) or "Traceback" in r.stderr
+                try:
+                    json.loads(r.stdout)
+                except ValueError:
+                    bad = True
+                if bad:
+                    stats["failures"].append({"base": name, "cmd": args[0], "exit": r.returncode,
+                                              "stderr": r.stderr[-500:]})
+
+    one()
+    stats["elapsed_s"] = round(time.perf_counter() - t_start, 1)
+    stats["failures_count"] = len(stats["failures"])
+    print(json.dumps(stats, indent=1))
+    return 1 if stats["failures"] else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
