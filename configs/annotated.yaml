@@ -68,16 +68,16 @@ limits:               # `robotd run`: applied between controller and drive
 
 loop:                 # `robotd run`
   rate_hz: 100        # fixed tick rate, absolute deadlines (1..2000)
-  pose_timeout_s: 0.1 # a pose older than this stops the wheels until a fresh one arrives
-  startup_timeout_s: 2.0   # no pose at all by then: fault
-  mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1
+  pose_timeout_s: 0.1 # a pose older than this stops the wheels until a fresh one arrives (≤ 10)
+  startup_timeout_s: 2.0   # no pose at all by then: fault, with the source's diagnosis (≤ 600)
+  mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1 (≤ 86400)
   resume_after_stale: true # false: a stale pose aborts the mission instead of holding until poses return
 
 # pose_source: {type: replay, file: logs/robot1-….mcap, stream: pose/raw}  # a recorded run's poses
 
 pose_source:          # `robotd run`: which installed pose source, and its options
   type: sim           # entry point in group robotd.pose_sources; an unknown name lists the installed ones
-  rate_hz: 100        # sim: pose stream rate
+  rate_hz: 100        # sim: pose stream rate (≤ 10000)
   noise_m: 0.0        # sim: Gaussian position noise (σ, m), seeded by sim.seed
   noise_deg: 0.0      # sim: Gaussian heading noise (σ, degrees)
   latency_s: 0.0      # sim: delivery delay of each pose
@@ -86,8 +86,11 @@ pose_source:          # `robotd run`: which installed pose source, and its optio
 #   type: vicon_udp
 #   bind: 127.0.0.1:51001        # HOST:PORT to listen on (numeric IP; IPv6 as [::1]:51001)
 #   object: robot1               # the robot's object name in Tracker (≤ 24 bytes)
-#   allow_from: [127.0.0.0/8, ::1/128]   # datagrams from other addresses are dropped and counted
+#   allow_from: [127.0.0.0/8, ::1/128]   # datagrams from other addresses are dropped and counted.
+#                                        # A filter, not authentication: UDP source addresses are forgeable
 #   mocap_to_world: {x: 0.0, y: 0.0, yaw_deg: 0.0, scale: 0.001}   # p_W = R(yaw)·(scale·p_mocap) + (x, y)
+#   resync_frames: 5             # out-of-sequence frames (Tracker restart, a jump) in sequence with each
+#                                # other before the frame numbering follows them (2..1000); see docs/mocap.md
 
 outliers:             # `robotd run`: spike rejection between pose source and controller
   enabled: true
@@ -96,8 +99,10 @@ outliers:             # `robotd run`: spike rejection between pose source and co
   noise_m: 0.005      # σ of position measurements
   noise_deg: 1.0      # σ of heading measurements
   k_sigma: 4.0        # gate width in σ
-  confirm_frames: 5   # at start-up, this many mutually consistent frames before any is trusted
-  reacquire_frames: 25  # this many consistent frames that disagree with the trusted pose: re-acquire
+  confirm_frames: 5   # at start-up, this many mutually consistent frames before any is trusted (1..100);
+                      # also: a second track of this many frames holds the wheels
+  reacquire_frames: 25  # a second track this long is decided: adopted only if the robot's commanded motion
+                        # since the last accepted pose explains the jump, else the mission ends `fault` (2..1000)
 
 drive:                # `robotd run`: which installed drive sink, and its options
   type: mock          # entry point in group robotd.drive_sinks
@@ -136,6 +141,6 @@ telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`)
   # Zenoh multicast scouting is always off: peers and clients connect explicitly.
 
 sim:                  # `robotd sim`
-  dt: 0.01            # s, control period (zero-order hold, exact unicycle integration)
-  duration_s: 20.0    # s, mission timeout in simulated time
+  dt: 0.01            # s, control period (zero-order hold, exact unicycle integration; 1e-4..0.1)
+  duration_s: 20.0    # s, mission timeout in simulated time (≤ 3600; duration_s / dt ≤ 200,000 steps)
   seed: 0             # for simulated noise, also in `robotd run` (same config + seed ⇒ same log)
