@@ -146,6 +146,7 @@ class FrameOrder:
         self.accepted: int | None = None
         self.gaps = 0  # frames missing between consecutive poses handed on
         self.resyncs = 0
+        self._newest: int | None = None  # newest frame handed on (not rolled back): for counting gaps
         self._cand: int | None = None  # newest out-of-sequence frame
         self._cand_run = 0  # out-of-sequence frames in sequence with each other, up to _cand
 
@@ -165,8 +166,13 @@ class FrameOrder:
                 if self._cand_run < self.resync_frames:
                     return "stale (reordered) frame" if ahead >= FRAME_MOD // 2 else "frame number jump"
                 self.resyncs += 1  # a run in sequence: a restarted Tracker, or a long occlusion
-            else:
-                self.gaps += ahead - 1
+                self._newest = None
+        if self._newest is not None:
+            step = (frame - self._newest) % FRAME_MOD
+            if 0 < step <= self.max_jump:  # frames never seen between the newest handed on and this one
+                self.gaps += step - 1
+        if self._newest is None or 0 < (frame - self._newest) % FRAME_MOD <= self.max_jump:
+            self._newest = frame
         self.sent = frame
         return None
 

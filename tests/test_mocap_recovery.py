@@ -62,6 +62,16 @@ def test_a_forged_frame_a_little_ahead_counts_only_if_the_gate_accepts_its_pose(
     assert [feed(src, gate, dgram(110 + k, 0.5), 0.11 + k * 0.01) for k in range(3)] == ["accepted"] * 3
 
 
+def test_frame_gaps_count_missing_frames_not_rejected_ones():
+    src, gate = source_and_gate()
+    for k in range(10):
+        feed(src, gate, dgram(100 + k, 0.5), k * 0.01)
+    feed(src, gate, dgram(110, 2.0), 0.1)  # a spike: well-formed, rejected by the gate
+    for k, f in enumerate((111, 112, 115)):  # 113 and 114 never arrive
+        feed(src, gate, dgram(f, 0.5), 0.11 + k * 0.01)
+    assert src.diagnostics()["frame_gaps"] == 2
+
+
 def test_tracker_restart_resynchronises_after_a_short_run():
     src, gate = source_and_gate()
     for k in range(20):

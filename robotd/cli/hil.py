@@ -34,6 +34,8 @@ def vicon_emit(
     garbage_prob: Annotated[float, typer.Option(help="Per-frame probability of an extra garbage datagram.")] = 0.0,
     extra_objects: Annotated[int, typer.Option(help="Other objects in every frame.")] = 0,
     seed: Annotated[int, typer.Option(help="Seed of the fault injection.")] = 0,
+    frame0: Annotated[int, typer.Option(help="First frame number (e.g. 1 to play a Tracker restart against a "
+                                             "running robotd, 4294967000 to cross the wrap).")] = 1,
 ) -> None:
     """Stream Vicon-style UDP Object Stream datagrams of a fixed pose, with optional faults.
 
@@ -52,12 +54,18 @@ def vicon_emit(
     except ConfigError as e:
         raise fail(str(e)) from None
     x, y, th = parse_goal(pose)
-    if rate <= 0:
-        raise fail(f"--rate: expected a number > 0, got {rate:g}")
+    if not 0 < rate <= 100_000:
+        raise fail(f"--rate: expected a number > 0 and ≤ 100000, got {rate:g}")
+    if not 0 <= frame0 < 2**32:
+        raise fail(f"--frame0: expected 0 … 4294967295, got {frame0}")
+    for name, p in (("--spike-prob", spike_prob), ("--drop-prob", drop_prob), ("--dup-prob", dup_prob),
+                    ("--reorder-prob", reorder_prob), ("--garbage-prob", garbage_prob)):
+        if not 0 <= p <= 1:
+            raise fail(f"{name}: expected a probability 0 … 1, got {p:g}")
     faults = Faults(spike_prob=spike_prob, startup_burst=startup_burst, drop_prob=drop_prob, dup_prob=dup_prob,
                     reorder_prob=reorder_prob, garbage_prob=garbage_prob, extra_objects=extra_objects)
     try:
-        em = ViconEmitter(lambda: (x, y, math.radians(th)), object_name, (host, port), faults, seed)
+        em = ViconEmitter(lambda: (x, y, math.radians(th)), object_name, (host, port), faults, seed, frame0)
     except ValueError as e:
         raise fail(f"--to: {e}") from None
     typer.echo(f"streaming {object_name!r} at {rate:g} Hz to {host}:{port} (Ctrl-C to stop)", err=True)
