@@ -231,3 +231,29 @@ def test_rival_track_alone_still_reacquires_without_a_monitor():
         gate.update(PoseSample(k * 0.01, 0.0, 0.0, 0.0))
     got = [gate.update(PoseSample(0.1 + k * 0.01, 1.0, 0.0, 0.0)) for k in range(12)]
     assert got[9] is not None and gate.reacquired == 1
+
+
+def rival_after(offset_m):
+    """Trusted at x = 0; then 6 frames at x = offset, 10 ms apart: what the Reacquisition monitor says."""
+    from robotd.runtime.monitors import Reacquisition, Tick
+
+    gate = OutlierGate(GateParams())  # v_max 2 m/s: a real pose 0.15 m away 50 ms later is "too fast"
+    mon = Reacquisition(gate)
+    for k in range(5):
+        gate.update(PoseSample(k * 0.01, 0.0, 0.0, 0.0))
+    pose = gate.trusted
+    verdict = None
+    for k in range(6):
+        gate.update(PoseSample(0.05 + k * 0.01, offset_m, 0.0, 0.0))
+        verdict = mon.check(Tick(0.05 + k * 0.01, 0.05 + k * 0.01, pose, (0.5, 0.0)))
+    return gate, verdict
+
+
+def test_a_late_real_pose_near_the_track_is_not_a_second_track():
+    gate, verdict = rival_after(0.15)
+    assert gate.rejected >= 5 and gate.rival_track(0.1) == 0 and verdict is None
+
+
+def test_a_pose_far_off_is_a_second_track_and_holds_the_wheels():
+    gate, verdict = rival_after(0.5)
+    assert gate.rival_track(0.1) >= 5 and verdict is not None and verdict.state is None

@@ -7,10 +7,11 @@ accepted pose: ‖Δp‖ ≤ v_max·Δt + k·σ_p and |Δθ| ≤ ω_max·Δt + k
 
 - Start-up: nothing is trusted until ``confirm`` consecutive frames agree with each
   other under the same gate.
-- A rival track: rejected frames that agree with each other (each within ``RIVAL_WINDOW_S``
-  of the previous) form a rival track. Alone, the gate switches to it after ``reacquire``
-  frames, with a diagnostic (the robot was carried, or the trusted pose was itself a
-  long-lived error).
+- A rival track: rejected frames further from the trusted pose than the robot moves in
+  ``RIVAL_WINDOW_S`` that agree with each other (each within ``RIVAL_WINDOW_S`` of the previous)
+  form a rival track (nearer ones may be the real track delivered late: only dropped). Alone,
+  the gate switches to it after ``reacquire`` frames, with a diagnostic (the robot was carried,
+  or the trusted pose was itself a long-lived error).
 - Supervised (a safety monitor — ``robotd.runtime.monitors.reacquire`` — has called
   :meth:`OutlierGate.supervise`): the gate never switches on its own. A rival of
   ``reacquire`` frames becomes :attr:`OutlierGate.candidate` and the monitor decides — hold
@@ -111,6 +112,8 @@ class OutlierGate:
             return s
         self.rejected += 1
         self._tell(s, False)
+        if not self._far(s):  # timing jitter on the real track (a late, bunched delivery), not a rival
+            return None
         self._extend(self.rival, s, RIVAL_WINDOW_S)
         if len(self.rival) >= self.p.reacquire:
             if self.supervised:
@@ -122,6 +125,13 @@ class OutlierGate:
             self.adopt(s)
             return s
         return None
+
+    def _far(self, s: PoseSample) -> bool:
+        """Further from the trusted pose than the robot can move in RIVAL_WINDOW_S: a rejected pose
+        nearer than that may be the real track delivered late, and is only dropped."""
+        t, p = self.trusted, self.p
+        return (math.hypot(s.x - t.x, s.y - t.y) > p.v_max * RIVAL_WINDOW_S + self.slack_m
+                or abs(wrap(s.theta - t.theta)) > p.omega_max * RIVAL_WINDOW_S + self.slack_rad)
 
     def adopt(self, s: PoseSample) -> None:
         """Trust the rival track from ``s`` on (the re-acquisition)."""
