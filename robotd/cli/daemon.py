@@ -106,5 +106,6 @@ def run(
             f"{lp['lateness_p50_ms']:.3f}/{lp['lateness_p99_ms']:.3f}/{lp['lateness_max_ms']:.3f} ms, "
             f"{lp['overruns']} overruns\n"
             f"  wheels         {'stopped (confirmed)' if summary['stopped'] else 'STOP NOT CONFIRMED'}"
+            + (f"\n  log            {summary['log']}" if summary.get("log") else "")
         )
     raise typer.Exit(code)
