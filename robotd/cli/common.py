@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import re
 import sys
 import time
@@ -15,7 +16,25 @@ import typer
 from robotd.config import loader as config_mod
 from robotd.config.schema import ConfigError
 
-app = typer.Typer(
+
+class _App(typer.Typer):
+    """Whatever escapes a command still ends as one `robotd: error:` line and exit 1, not a
+    traceback: a bug, or a number the maths cannot hold. ROBOTD_TRACEBACK=1 shows the traceback."""
+
+    def __call__(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN204
+        try:
+            return super().__call__(*args, **kwargs)
+        except Exception as e:
+            if os.environ.get("ROBOTD_TRACEBACK"):
+                raise
+            what = str(e).splitlines()[0][:200] if str(e) else ""
+            sys.stderr.write(f"robotd: error: internal: {type(e).__name__}{': ' + what if what else ''}; a value "
+                             "beyond what the maths can hold, or a bug — rerun with ROBOTD_TRACEBACK=1 and "
+                             "report it\n")
+            sys.exit(EXIT_NOT_ARRIVED)
+
+
+app = _App(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
