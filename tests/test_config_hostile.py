@@ -151,3 +151,13 @@ def test_run_warns_when_the_world_fails_check(tmp_path):
     out = json.loads(r.stdout)
     assert out["warnings"] and "robotd check" in out["warnings"][0]
     assert any(ln.startswith("robotd: warning: world: ") for ln in r.stderr.splitlines()), r.stderr
+
+
+def test_an_overflow_in_the_maths_is_one_line_not_a_traceback(tmp_path):
+    """κ = 1e6 passes the loader (the field section has no upper bound today) and overflows φ when
+    `field` draws it: the CLI's last resort turns it into one line, exit 1."""
+    p = cfg_from(tmp_path, "paper-s1.yaml", field__kappa=1e6)
+    r = robotd("field", str(p), "--out", str(tmp_path / "f.png"), timeout=BOUND_S)
+    assert r.returncode in (1, 2) and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robotd: error: "), r.stderr
