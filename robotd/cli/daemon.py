@@ -81,7 +81,10 @@ def run(
             raise fail(str(e)) from None
     from robotd.offline.check import world_warnings
 
-    warnings = world_warnings(cfg)  # the world as `robotd check` sees it (coarser): warn, do not refuse
+    try:  # the world as `robotd check` sees it (coarser): warn, do not refuse
+        warnings = world_warnings(cfg)
+    except (ArithmeticError, ValueError) as e:
+        warnings = [f"the world check could not finish ({type(e).__name__}); run `robotd check`"]
     for w in warnings:
         typer.echo(f"robotd: warning: world: {w}", err=True)
     try:
