@@ -224,6 +224,7 @@ class ViconUdpSource(asyncio.DatagramProtocol):
         self.transport: asyncio.DatagramTransport | None = None
         self.bound: tuple[str, int] | None = None
         self._inode: int | None = None
+        self._last_kernel_drops: int | None = None
         self.opened = asyncio.Event()  # set once bound: an emitter can learn the port
 
     @property
@@ -321,13 +322,20 @@ class ViconUdpSource(asyncio.DatagramProtocol):
 
     async def close(self) -> None:
         if self.transport is not None:
+            self._kernel_drops()  # the last count, for the summary after the socket is gone
             self.transport.close()
+
+    def _kernel_drops(self) -> int | None:
+        if self._inode is not None and self.transport is not None and not self.transport.is_closing():
+            self._last_kernel_drops = kernel_drops(self._inode)
+        return self._last_kernel_drops
 
     def diagnostics(self) -> dict:
         out = {"accepted": self.accepted, "frame_gaps": self.order.gaps, "resyncs": self.order.resyncs,
                "dropped": dict(self.drops)}
-        if self._inode is not None and self.transport is not None and not self.transport.is_closing():
-            out["kernel_drops"] = kernel_drops(self._inode)
+        k = self._kernel_drops()
+        if k is not None:
+            out["kernel_drops"] = k
         return out
 
     def diagnose_no_pose(self) -> str:

@@ -220,3 +220,17 @@ def test_kernel_receive_drops_are_counted():
 
 if sys.platform != "linux":
     pytestmark = pytest.mark.skip("loopback UDP tests assume Linux")
+
+
+def test_kernel_drops_reach_the_run_summary():
+    async def emit(lp, dest):
+        em = ViconEmitter(lp.sink.robot.pose, "robot1", dest)
+        try:
+            await em.run(lp.clock, 100.0)
+        finally:
+            em.close()
+
+    cfg = vicon_cfg()
+    cfg = replace(cfg, loop=replace(cfg.loop, mission_timeout_s=0.5))
+    s = mission(cfg, emit).summary()
+    assert s["pose"]["source"]["kernel_drops"] == 0  # read before the socket closed; nothing dropped at 100 Hz
