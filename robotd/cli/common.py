@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
+import json
+import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -12,7 +16,25 @@ import typer
 from robotd.config import loader as config_mod
 from robotd.config.schema import ConfigError
 
-app = typer.Typer(
+
+class _App(typer.Typer):
+    """Whatever escapes a command still ends as one `robotd: error:` line and exit 1, not a
+    traceback: a bug, or a number the maths cannot hold. ROBOTD_TRACEBACK=1 shows the traceback."""
+
+    def __call__(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN204
+        try:
+            return super().__call__(*args, **kwargs)
+        except Exception as e:
+            if os.environ.get("ROBOTD_TRACEBACK"):
+                raise
+            what = str(e).splitlines()[0][:200] if str(e) else ""
+            sys.stderr.write(f"robotd: error: internal: {type(e).__name__}{': ' + what if what else ''}; a value "
+                             "beyond what the maths can hold, or a bug — rerun with ROBOTD_TRACEBACK=1 and "
+                             "report it\n")
+            sys.exit(EXIT_NOT_ARRIVED)
+
+
+app = _App(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -40,9 +62,40 @@ def _root(
     or the name of a shipped config (`robotd configs` lists them)."""
 
 
+def _command_params() -> dict:
+    """The running command's parameters (typer keeps click's context stack in its own copy of click)."""
+    for name in ("typer._click.globals", "click"):
+        try:
+            mod = importlib.import_module(name)
+            ctx = mod.get_current_context(silent=True)
+        except (ImportError, AttributeError):
+            continue
+        if ctx is not None:
+            return ctx.params
+    return {}
+
+
+FIELD = re.compile(r"(--)?[A-Za-z_][\w.\[\]-]*$")
+MAX_ERROR_LINES = 50  # a config with more problems is shown in part (the rest counted)
+
+
 def fail(message: str, code: int = EXIT_USAGE) -> typer.Exit:
-    for line in message.splitlines():
+    """One `robotd: error:` line per problem on stderr; under a command's --json, also one JSON
+    object on stdout (``{"error", "problems": [{"field", "message"}]}``) so scripts always get one."""
+    lines = message.splitlines() or [""]
+    shown = lines[:MAX_ERROR_LINES]
+    if len(lines) > MAX_ERROR_LINES:
+        shown.append(f"... and {len(lines) - MAX_ERROR_LINES} more problems")
+    for line in shown:
         typer.echo(f"robotd: error: {line}", err=True)
+    if _command_params().get("as_json"):
+        problems = []
+        for line in shown:
+            path, sep, msg = line.partition(": ")
+            ok = sep and FIELD.match(path)  # "field.path: message"; else the whole line is the message
+            problems.append({"field": path if ok else "", "message": msg if ok else line})
+        typer.echo(json.dumps({"error": "usage" if code == EXIT_USAGE else "failed", "exit_code": code,
+                               "problems": problems}))
     return typer.Exit(code)
 
 
@@ -56,6 +109,14 @@ def load_config(path: Path, **kw) -> config_mod.Config:
                    f"{', '.join(shipped.names())})")
     try:
         return config_mod.load(resolved, **kw)
+    except ConfigError as e:
+        raise fail(str(e)) from None
+
+
+def load_data(path: Path):  # noqa: ANN201 — the YAML document, any type
+    """The config file's YAML, read within robotd's bounds; errors as `robotd: error:` lines."""
+    try:
+        return config_mod.load_data(path)
     except ConfigError as e:
         raise fail(str(e)) from None
 
@@ -86,6 +147,12 @@ class ProgressLine:
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
         self.last = -1e9
+
+    def event(self, what: str) -> None:
+        """A loop event (stale pose, stream resumed, second track…) on its own line, as it happens;
+        shown even with --quiet: it is why the wheels stopped."""
+        sys.stderr.write(("\r\x1b[K" if self.tty else "") + f"robotd: {what}\n")
+        sys.stderr.flush()
 
     def __call__(self, p) -> None:
         if not self.enabled:

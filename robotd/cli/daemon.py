@@ -79,15 +79,25 @@ def run(
             cfg = config_mod.with_goal(cfg, Pose.from_deg(*parse_goal(goal)))
         except ConfigError as e:
             raise fail(str(e)) from None
+    from robotd.offline.check import world_warnings
+
+    try:  # the world as `robotd check` sees it (coarser): warn, do not refuse
+        warnings = world_warnings(cfg)
+    except (ArithmeticError, ValueError) as e:
+        warnings = [f"the world check could not finish ({type(e).__name__}); run `robotd check`"]
+    for w in warnings:
+        typer.echo(f"robotd: warning: world: {w}", err=True)
     try:
         summary, code = runtime.run_mission(cfg, speed, ProgressLine(not quiet))
     except ConfigError as e:
         raise fail(str(e)) from None
+    if warnings:
+        summary["warnings"] = warnings
+    if "error" in summary:  # a device that could not be opened: nothing was sent
+        typer.echo(f"robotd: error: {summary['detail']}", err=True)
     if as_json:
         typer.echo(json.dumps(summary))
-    elif "error" in summary:  # a device that could not be opened: nothing was sent
-        typer.echo(f"robotd: error: {summary['detail']}", err=True)
-    else:
+    elif "error" not in summary:
         fp = summary["final_pose"]
         lp = summary["loop"]
         pose = f"({fp['x']:.4f}, {fp['y']:.4f}, {fp['theta_deg']:.2f}°)" if fp else "none received"
@@ -99,5 +109,6 @@ def run(
             f"{lp['lateness_p50_ms']:.3f}/{lp['lateness_p99_ms']:.3f}/{lp['lateness_max_ms']:.3f} ms, "
             f"{lp['overruns']} overruns\n"
             f"  wheels         {'stopped (confirmed)' if summary['stopped'] else 'STOP NOT CONFIRMED'}"
+            + (f"\n  log            {summary['log']}" if summary.get("log") else "")
         )
     raise typer.Exit(code)

@@ -42,7 +42,7 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
         )
     gate = OutlierGate(cfg.outliers) if cfg.outliers is not None else None
     loop = ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
-                       on_progress, gate, monitors=default_monitors(cfg.loop, cfg.world, cfg.motion))
+                       on_progress, gate, monitors=default_monitors(cfg.loop, cfg.world, cfg.motion, gate, source))
     loop.telemetry_parts = None
     return loop
 

@@ -90,7 +90,10 @@ class ControlLoop:
         self._prev_at = 0.0
         self._sigma = 1
         # the per-tick safety checks, in order; the first verdict wins
-        self.monitors: list[Monitor] = default_monitors(params, world) if monitors is None else list(monitors)
+        self.monitors: list[Monitor] = (default_monitors(params, world, None, gate, source) if monitors is None
+                                        else list(monitors))
+        if gate is not None and gate.on_verdict is None:  # a source may keep its state in step with the gate
+            gate.on_verdict = getattr(source, "gate_verdict", None)
 
     @property
     def min_clearance(self) -> float:
@@ -154,6 +157,9 @@ class ControlLoop:
         self.events.append((now, what))
         if self.tel is not None:
             self.tel.event(now, what)
+        show = getattr(self.on_progress, "event", None)  # the CLI's progress line prints events as they happen
+        if show is not None:
+            show(what)
 
     # --- the tick -------------------------------------------------------------------
     def _decide(self, now: float, t_mission: float) -> tuple[float, float] | None:

@@ -9,16 +9,23 @@ from robotd.runtime.monitors.base import Monitor, Tick, Verdict, end, hold
 from robotd.runtime.monitors.free_space import FreeSpace
 from robotd.runtime.monitors.motion import MotionMonitor, MotionParams
 from robotd.runtime.monitors.pose_fresh import FirstPose, StalePose
+from robotd.runtime.monitors.reacquire import Reacquisition
 from robotd.runtime.monitors.timeout import MissionTimeout
 
 __all__ = ["Monitor", "Tick", "Verdict", "end", "hold", "FreeSpace", "FirstPose", "StalePose", "MissionTimeout",
-           "MotionMonitor", "MotionParams", "default_monitors"]
+           "MotionMonitor", "MotionParams", "Reacquisition", "default_monitors"]
 
 
-def default_monitors(params, world, motion: MotionParams | None = None) -> list[Monitor]:  # noqa: ANN001
-    """The monitors every mission runs, in the order they are checked (``params`` the LoopParams,
-    ``world`` the World; not imported here to keep this package free of cycles)."""
+def default_monitors(params, world, motion: MotionParams | None = None, gate=None,  # noqa: ANN001
+                     source=None) -> list[Monitor]:  # noqa: ANN001 — no import cycle
+    """The monitors every mission runs, in the order they are checked (LoopParams, World, the
+    motion monitor's parameters, the outlier gate if any, the pose source — which may explain a
+    missing pose)."""
     # the motion monitor goes first: it must see every tick's command, including the ticks on
     # which a later monitor holds the wheels (it never holds, it only ends a mission)
-    return [MotionMonitor(motion), MissionTimeout(params.mission_timeout_s), FirstPose(params.startup_timeout_s),
-            StalePose(params.pose_timeout_s, params.resume_after_stale), FreeSpace(world)]
+    mons: list[Monitor] = [MotionMonitor(motion), MissionTimeout(params.mission_timeout_s),
+                           FirstPose(params.startup_timeout_s, getattr(source, "diagnose_no_pose", None))]
+    if gate is not None:  # before StalePose: a rival track starves the real one, and is decided here
+        mons.append(Reacquisition(gate))
+    mons += [StalePose(params.pose_timeout_s, params.resume_after_stale), FreeSpace(world)]
+    return mons
