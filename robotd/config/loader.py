@@ -136,6 +136,9 @@ def _telemetry(tn: Node, path: str, robot_id: str) -> BusSettings:
             zp = Path(path).parent / zp
         if not zp.is_file():
             raise ConfigError("telemetry.zenoh_config", f"file not found: {zp}")
+        zproblem = zenoh_config_problem(zp)
+        if zproblem:  # before anything parses it: one line, named as this field
+            raise ConfigError("telemetry.zenoh_config", zproblem)
         zconf = str(zp)
     settings = BusSettings(
         enabled=tn.boolean("enabled", True),
@@ -300,10 +303,6 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
         gate = None
     og.done()
     telemetry = _telemetry(top.section("telemetry"), path, robot_id)
-    if telemetry.zenoh_config is not None:
-        zproblem = zenoh_config_problem(Path(telemetry.zenoh_config))
-        if zproblem:
-            errors.append(("telemetry.zenoh_config", zproblem))
     if telemetry.enabled and telemetry.record:
         dproblem = log_dir_problem(Path(telemetry.log_dir))
         if dproblem:

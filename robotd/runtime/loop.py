@@ -28,6 +28,8 @@ from robotd.runtime.outliers import OutlierGate
 from robotd.runtime.stats import LoopStats
 from robotd.telemetry.stages import StageTelemetry
 
+FLOOD_POSES = 100  # poses between two ticks beyond which the pose consumer yields to the event loop
+
 
 @dataclass(frozen=True)
 class LoopParams:
@@ -89,6 +91,7 @@ class ControlLoop:
         self._prev = (0.0, 0.0)  # the last command the drive took, and when it was handed over
         self._prev_at = 0.0
         self._sigma = 1
+        self._poses_since_tick = 0  # the flood guard in _consume
         # the per-tick safety checks, in order; the first verdict wins
         self.monitors: list[Monitor] = (default_monitors(params, world, None, gate, source) if monitors is None
                                         else list(monitors))
@@ -109,8 +112,12 @@ class ControlLoop:
     async def _consume(self) -> None:
         try:
             async for p in self.source.poses():
-                # one event-loop turn per pose: a source that never awaits cannot starve the ticks
-                await asyncio.sleep(0)
+                self._poses_since_tick += 1
+                if self._poses_since_tick > FLOOD_POSES:
+                    # a source that never awaits anything would starve the ticks and the signal
+                    # handlers: give the event loop a turn (a normal source sees ~2 poses a tick)
+                    self._poses_since_tick = 0
+                    await asyncio.sleep(0)
                 self.raw_count += 1
                 self.raw_latest = p  # kept for telemetry alongside the filtered one
                 raw = p
@@ -216,6 +223,7 @@ class ControlLoop:
                 deadline = sched.deadline
                 await clock.sleep_until(deadline)
                 now = clock.now()
+                self._poses_since_tick = 0
                 st.lateness.add(now - deadline)
                 c0 = time.perf_counter()
                 try:
