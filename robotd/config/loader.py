@@ -23,6 +23,11 @@ from robotd.runtime.loop import LoopParams
 from robotd.runtime.outliers import GateParams
 from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
 
+# field.dilation: μ of the early-alignment dipole. μ ≥ 1 (below 1 aligns later than the paper);
+# the bound keeps ∂ψ/∂y = μ/|x| on the goal's x-axis, hence the feed-forward, tame.
+DEFAULT_DILATION = 1.0
+MAX_DILATION = 10.0
+
 
 @dataclass(frozen=True)
 class SimParams:
@@ -52,6 +57,7 @@ class Config:
     outliers: GateParams | None = field(default_factory=GateParams)
     lam_setting: float | None = None  # None: λ was chosen automatically
     telemetry: BusSettings = field(default_factory=BusSettings)
+    dilation: float = 1.0  # μ of the early-alignment dipole (docs/math.md); 1 = the paper's field
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -60,7 +66,7 @@ class Config:
     def reference_field(self, goal: Pose | None = None) -> ReferenceField:
         g = goal or self.goal
         pot = self.world.potential(g, self.kappa, self.lam, self.rho0)
-        return ReferenceField(pot, (g.x, g.y, g.theta), self.a)
+        return ReferenceField(pot, (g.x, g.y, g.theta), self.a, self.dilation)
 
     def make_controller(self, goal: Pose | None = None) -> Controller:
         return Controller(self.reference_field(goal), self.controller)
@@ -123,6 +129,10 @@ def parse(data: Any, path: str = "<config>") -> Config:
     a = f.number("a", 0.5, gt=0, lt=1)
     lam_setting = _lambda_setting(f)
     rho0 = f.number("rho0", gt=0) if f.raw("rho0", "auto") != "auto" else None
+    dilation = f.number("dilation", DEFAULT_DILATION)
+    if not 1.0 <= dilation <= MAX_DILATION:
+        raise ConfigError("field.dilation", f"expected a number from 1 (the paper's field) to {MAX_DILATION:g} "
+                                            f"(stronger early alignment), got {dilation:g}")
     f.done()
 
     c = top.section("controller")
@@ -221,7 +231,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry)
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation)
 
 
 class MultiConfigError(ConfigError):

@@ -7,6 +7,12 @@ sit under the same dipole construction.
 
 Conventions: sgn(0) = +1, so on the positive x-axis of G the field takes its
 y ≥ 0 branch (Γ is discontinuous there by design, Lemma 3).
+
+Early alignment (docs/math.md, "The dilated dipole"): the angle the dipole rotates by
+is taken of the dilated point (x, μy), ψ = atan2(μy, x). μ = 1 is the paper's field;
+μ > 1 bends the integral curves near the goal from circles y ∝ x² to y ∝ |x|^(1+μ),
+so the robot joins the goal's x-axis early and its heading reference settles sooner.
+Only the rotation angle changes, never |F|: F still vanishes exactly where ∇φ does.
 """
 
 from __future__ import annotations
@@ -35,6 +41,18 @@ class FieldSample:
         return math.atan2(self.F[1], self.F[0])
 
 
+def dipole_angle(qx: float, qy: float, mu: float) -> tuple[float, float, float]:
+    """ψ = atan2(μy, x) at goal-frame q, with ∂ψ/∂x and ∂ψ/∂y (0 at q = 0, where ψ has none).
+
+    This one function is the whole of the dilation: z = s_d ψ + π sgn(y)(1 − s_d).
+    """
+    my = mu * qy
+    d = qx * qx + my * my
+    if d > 0.0:
+        return math.atan2(my, qx), -my / d, mu * qx / d
+    return math.atan2(my, qx), 0.0, 0.0
+
+
 def switch(phi: float, a: float) -> float:
     """s_d = exp(a − a/(1−φ)²): 1 at the goal, 0 on (and beyond) the boundaries."""
     if not phi < 1.0:
@@ -43,14 +61,18 @@ def switch(phi: float, a: float) -> float:
 
 
 class ReferenceField:
-    """F and DF for a potential, a goal pose and the switch parameter ``a``."""
+    """F and DF for a potential, a goal pose, the switch parameter ``a`` and the dilation μ
+    (1 = the paper's field)."""
 
-    __slots__ = ("potential", "gx", "gy", "gtheta", "a", "_c", "_s")
+    __slots__ = ("potential", "gx", "gy", "gtheta", "a", "dilation", "_c", "_s")
 
-    def __init__(self, potential: Potential, goal: tuple[float, float, float], a: float):
+    def __init__(self, potential: Potential, goal: tuple[float, float, float], a: float, dilation: float = 1.0):
+        if not dilation > 0.0:
+            raise ValueError(f"dilation must be > 0, got {dilation!r}")
         self.potential = potential
         self.gx, self.gy, self.gtheta = (float(v) for v in goal)
         self.a = float(a)
+        self.dilation = float(dilation)
         self._c, self._s = math.cos(self.gtheta), math.sin(self.gtheta)
 
     # --- frames -----------------------------------------------------------------
@@ -91,12 +113,7 @@ class ReferenceField:
             sd = dsd = 0.0
         sx, sy = dsd * gx, dsd * gy
         sgn = 1.0 if qy >= 0.0 else -1.0
-        th = math.atan2(qy, qx)
-        r2 = qx * qx + qy * qy
-        if r2 > 0.0:
-            tx, ty = -qy / r2, qx / r2
-        else:
-            tx = ty = 0.0
+        th, tx, ty = dipole_angle(qx, qy, self.dilation)
         z = sd * th + math.pi * sgn * (1.0 - sd)
         k = th - math.pi * sgn
         zx = k * sx + sd * tx

@@ -1,0 +1,139 @@
+"""The paper's dipole field against the dilated (early-alignment) one, side by side.
+
+    python bench/bench_dilation.py [--n 200] [--seed 11] [--dilations 1,3] [--config configs/lab-s3.yaml]
+                                   [--arrive-cm 2 --arrive-deg 5] [--duration 60]
+
+Random free starts (positions and headings, seeded) in the config's room, each simulated on
+the ideal unicycle (robotd.offline.sim.simulate) with the config's `limits` applied between
+controller and plant as the daemon does. Per field: arrival %, heading and position error at
+arrival (p50/p95/max), arrival time (p50/p95), min clearance, collisions — then the shipped
+scenarios S1, S2 (hybrid) and S3 from their own starts. The arrival tolerance defaults to the
+config's; `--arrive-cm/--arrive-deg` tighten it (the heading error at arrival can never exceed
+the tolerance, so a tight one is where the fields differ).
+
+The full run (200 starts × 2 fields) takes minutes on a loaded 2-core machine; `--n 20` is a
+quick look.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import random
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from robotd.config import loader as config
+from robotd.control.controller import Command, Controller
+from robotd.control.limits import Limits
+from robotd.control.world import Pose
+from robotd.offline.sim import SimResult, simulate
+from robotd.offline.worldgen import random_free_pose
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class LimitedController:
+    """The controller followed by the daemon's limits (`robotd sim` does not apply them yet)."""
+
+    def __init__(self, ctl: Controller, limits: Limits, dt: float):
+        self.ctl, self.limits, self.dt = ctl, limits, dt
+        self.field = ctl.field
+        self.prev = (0.0, 0.0)
+
+    def reset(self) -> None:
+        self.ctl.reset()
+        self.prev = (0.0, 0.0)
+
+    def compute(self, x: float, y: float, theta: float, t: float) -> Command:
+        cmd = self.ctl.compute(x, y, theta, t)
+        if cmd.arrived:
+            self.prev = (0.0, 0.0)
+            return cmd
+        v, w = self.limits.apply(cmd.v, cmd.omega, *self.prev, self.dt)
+        self.prev = (v, w)
+        return replace(cmd, v=v, omega=w)
+
+
+def run(cfg: config.Config, start: Pose, duration: float | None = None) -> SimResult:
+    ctl = LimitedController(cfg.make_controller(), cfg.limits, cfg.sim.dt)
+    return simulate(cfg.world, cfg.goal, start, ctl, cfg.sim.dt, duration or cfg.sim.duration_s)
+
+
+def pct(xs: list[float], p: float) -> float:
+    if not xs:
+        return math.nan
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(math.ceil(p / 100.0 * len(xs))) - 1)]
+
+
+@dataclass
+class Row:
+    dilation: float
+    results: list[SimResult]
+
+    def line(self) -> str:
+        rs = self.results
+        arr = [r for r in rs if r.arrived]
+        he = [r.heading_error_deg for r in arr]
+        pe = [100 * r.position_error_m for r in arr]
+        ts = [r.duration_s for r in arr]
+        coll = sum(1 for r in rs if r.min_clearance_m <= 0)
+        worst = min(r.min_clearance_m for r in rs)
+        return (f"μ = {self.dilation:<4g} arrived {100 * len(arr) / len(rs):5.1f} % ({len(arr)}/{len(rs)})  "
+                f"heading° p50 {pct(he, 50):5.2f} p95 {pct(he, 95):5.2f} max {max(he, default=math.nan):5.2f}  "
+                f"position cm p50 {pct(pe, 50):4.2f} p95 {pct(pe, 95):4.2f} max {max(pe, default=math.nan):4.2f}  "
+                f"time s p50 {pct(ts, 50):5.2f} p95 {pct(ts, 95):5.2f}  "
+                f"min clearance {worst:.3f} m  collisions {coll}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--config", default=str(ROOT / "configs" / "lab-s3.yaml"))
+    ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--dilations", default="1,3")
+    ap.add_argument("--arrive-cm", type=float, default=None)
+    ap.add_argument("--arrive-deg", type=float, default=None)
+    ap.add_argument("--duration", type=float, default=None, help="mission timeout, s (default: the config's)")
+    ap.add_argument("--clearance", type=float, default=0.05, help="least clearance of a random start, m")
+    args = ap.parse_args()
+    base = config.load(args.config)
+    ctl = base.controller
+    if args.arrive_cm is not None:
+        ctl = replace(ctl, arrive_position_m=args.arrive_cm / 100.0)
+    if args.arrive_deg is not None:
+        ctl = replace(ctl, arrive_heading_rad=math.radians(args.arrive_deg))
+    base = replace(base, controller=ctl)
+    rng = random.Random(args.seed)
+    starts = [random_free_pose(rng, base.world, args.clearance) for _ in range(args.n)]
+    print(f"{Path(args.config).name}: {args.n} random free starts (seed {args.seed}), limits applied, "
+          f"arrival {100 * ctl.arrive_position_m:g} cm / {math.degrees(ctl.arrive_heading_rad):g}°, "
+          f"timeout {args.duration or base.sim.duration_s:g} s")
+    for mu in (float(s) for s in args.dilations.split(",")):
+        cfg = replace(base, dilation=mu)
+        t0 = time.perf_counter()
+        row = Row(mu, [run(cfg, s, args.duration) for s in starts])
+        print(row.line() + f"  [{time.perf_counter() - t0:.0f} s wall]", flush=True)
+        failed = [(s, r) for s, r in zip(starts, row.results) if not r.arrived]  # noqa: B905
+        for s, r in failed[:5]:
+            print(f"    not arrived from ({s.x:.3f}, {s.y:.3f}, {math.degrees(s.theta):.1f}°): {r.reason} "
+                  f"{r.detail} at {100 * r.position_error_m:.2f} cm / {r.heading_error_deg:.2f}°")
+    print("shipped scenarios from their own starts:")
+    for name in ("paper-s1.yaml", "paper-s2-hybrid.yaml", "lab-s3.yaml"):
+        sc = config.load(ROOT / "configs" / name)
+        sc = replace(sc, controller=replace(sc.controller, arrive_position_m=ctl.arrive_position_m,
+                                            arrive_heading_rad=ctl.arrive_heading_rad)
+                     ) if args.arrive_cm is not None or args.arrive_deg is not None else sc
+        cells = []
+        for mu in (float(s) for s in args.dilations.split(",")):
+            r = run(replace(sc, dilation=mu), sc.start, args.duration)
+            cells.append(f"μ = {mu:g}: {r.reason} {r.duration_s:5.2f} s, {100 * r.position_error_m:.2f} cm, "
+                         f"{r.heading_error_deg:.2f}°, clearance {r.min_clearance_m:.3f} m")
+        print(f"  {name:22s} " + " | ".join(cells))
+    print(f"(median of per-run figures; machine load at the end: {Path('/proc/loadavg').read_text().split()[:3]})")
+
+
+if __name__ == "__main__":
+    main()
