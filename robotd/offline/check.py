@@ -3,7 +3,10 @@
 - the room-to-disk map h is orientation-preserving on the free space (min det Dh > 0,
   from a dense grid refined by local search);
 - the critical points of φ̃ (found by Newton's method from grid seeds, classified by
-  the Hessian): the goal must be the only minimum, every other one a saddle.
+  the Hessian): the goal must be the only minimum, every other one a saddle;
+- the stationary points of the reference field F itself (Newton on F with its exact
+  Jacobian): each must be one of φ's critical points, so the dipole — dilated or not —
+  adds none (docs/math.md: F = R(z)∇φ and a rotation never vanishes).
 
 When κ or λ is too small it says so and suggests a value that passes.
 """
@@ -15,6 +18,7 @@ import time
 from dataclasses import dataclass
 
 from robotd.config import Config
+from robotd.control.field import ReferenceField
 from robotd.control.navigation import Potential
 from robotd.control.world import World
 
@@ -97,6 +101,74 @@ def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: 
     return out
 
 
+def _newton_field(field: ReferenceField, world: World, qx: float, qy: float,
+                  step_max: float) -> tuple[float, float] | None:
+    """Newton on F(q) = 0 in the goal frame with the exact DF; None if it leaves the free space or stalls."""
+    n = math.inf
+    for _ in range(80):
+        try:
+            s = field.sample(qx, qy)
+        except (ZeroDivisionError, ValueError):
+            return None
+        (fx, fy), (a, b, c, d) = s.F, s.DF
+        det = a * d - b * c
+        if not math.isfinite(fx + fy + det) or det == 0:
+            return None
+        dx, dy = -(d * fx - b * fy) / det, -(-c * fx + a * fy) / det
+        n = math.hypot(dx, dy)
+        if n > step_max:
+            dx, dy = dx * step_max / n, dy * step_max / n
+        qx, qy = qx + dx, qy + dy
+        if not world.in_free_space(*field.to_world(qx, qy)):
+            return None
+        if n < 1e-12:
+            break
+    return (qx, qy) if n < 1e-9 else None
+
+
+def field_stationary_points(field: ReferenceField, world: World, n: int = 60) -> list[tuple[float, float]]:
+    """Points of the free space (world frame) where F vanishes, the goal first.
+
+    Seeds are the grid cells where |F| is a local minimum among their neighbours. F jumps across
+    the goal's positive x-axis (Lemma 3): Newton can stall on that line where F reverses without
+    vanishing; such ends are no zeros and are dropped by the convergence test."""
+    x0, x1, y0, y1 = world.bbox()
+    size = max(x1 - x0, y1 - y0)
+    cells: dict[tuple[int, int], float] = {}
+    coords: dict[tuple[int, int], tuple[float, float]] = {}
+    for i in range(n):
+        for j in range(n):
+            x, y = x0 + (x1 - x0) * (i + 0.5) / n, y0 + (y1 - y0) * (j + 0.5) / n
+            if not world.in_free_space(x, y):
+                continue
+            q = field.to_goal(x, y)
+            try:
+                fx, fy = field.sample(*q).F
+            except (ZeroDivisionError, ValueError):
+                continue
+            g = math.hypot(fx, fy)
+            if math.isfinite(g):
+                cells[(i, j)] = g
+                coords[(i, j)] = q
+    seeds = [coords[k] for k, g in cells.items()
+             if all(cells.get((k[0] + a, k[1] + b), math.inf) >= g for a in (-1, 0, 1) for b in (-1, 0, 1))]
+    found: list[tuple[float, float]] = [(field.gx, field.gy)]
+    for sx, sy in seeds:
+        q = _newton_field(field, world, sx, sy, 0.5 * size / n)
+        if q is None:
+            continue
+        p = field.to_world(*q)
+        if all(math.hypot(p[0] - f[0], p[1] - f[1]) > 1e-5 for f in found):
+            found.append(p)
+    return found
+
+
+def new_stationary_points(stationary: list[tuple[float, float]], cps: list[CriticalPoint],
+                          tol: float = 1e-4) -> list[tuple[float, float]]:
+    """The stationary points of F that are not critical points of φ (within ``tol`` m)."""
+    return [p for p in stationary if not any(math.hypot(p[0] - c.x, p[1] - c.y) <= tol for c in cps)]
+
+
 def min_det_dh(pot: Potential, world: World, n: int = 80) -> tuple[float, tuple[float, float] | None]:
     """Smallest det Dh over the free space: grid, then a shrinking pattern search from the worst cells."""
     det = getattr(pot, "det_dh", None)
@@ -168,11 +240,19 @@ def run_check(cfg: Config) -> dict:
     goal_cp = cps[0]
     if goal_cp.kind != "minimum":
         problems.append(f"the goal is a {goal_cp.kind} of φ, not its minimum")
+    field = cfg.reference_field()
+    stationary = field_stationary_points(field, world)
+    for x, y in new_stationary_points(stationary, cps):
+        problems.append(f"field.dilation = {cfg.dilation:g}: the reference field F vanishes at ({x:.3f}, {y:.3f}) "
+                        "where φ has no critical point (a trap the robot could stop in); "
+                        "try field.dilation: 1 (the paper's field)")
     return {
         "valid": not problems,
         "problems": problems,
         "min_det_dh": mdet,
         "critical_points": [{"x": c.x, "y": c.y, "kind": c.kind, "goal": c.is_goal} for c in cps],
+        "dilation": cfg.dilation,
+        "field_stationary_points": [{"x": x, "y": y} for x, y in stationary],
         "kappa": cfg.kappa,
         "lambda": cfg.lam if not world.is_sphere_world else None,
         "rho0": getattr(pot, "rho0", None),
