@@ -3,7 +3,8 @@
     python bench/bench_control.py [--n 20000]
 
 Compares the exact Jacobian with the naive one (central differences of F, four
-extra field evaluations per tick).
+extra field evaluations per tick), and the paper's dipole with the dilated one
+(field.dilation, docs/math.md), which should cost the same.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ def stats(us: list[float]) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=20000)
+    ap.add_argument("--dilation", type=float, default=2.0, help="μ of the dilated field timed beside the paper's")
     args = ap.parse_args()
     rng = random.Random(1)
     s1 = World(Circle(0, 0, 1), (Circle(0.4, 0.4, 0.2),))
@@ -70,16 +72,17 @@ def main() -> None:
         g = g or random_free_pose(rng, world, 0.1)
         pts = [random_free_pose(rng, world, 0.03) for _ in range(500)]
         row = []
-        for cls in (ReferenceField, NaiveJacobianField):
+        for cls, mu in ((ReferenceField, 1.0), (NaiveJacobianField, 1.0), (ReferenceField, args.dilation)):
             pot = (world.potential(g, cfg.kappa, cfg.lam, cfg.rho0) if cfg
                    else world.potential(g, 2.0 + 0.5 * len(world.obstacles)))
-            field = cls(pot, (g.x, g.y, g.theta), 0.5)
+            field = cls(pot, (g.x, g.y, g.theta), 0.5, mu)
             ctl = Controller(field, ControllerParams(arrive_position_m=1e-9))
             time_controller(ctl, pts, 2000)  # warm-up
             row.append(stats(time_controller(ctl, pts, args.n)))
-        (m, p99), (nm, np99) = row
+        (m, p99), (nm, np99), (dm, dp99) = row
         print(f"{name:16s} exact: median {m:6.1f} µs  p99 {p99:6.1f} µs | naive FD Jacobian: "
-              f"median {nm:6.1f} µs  p99 {np99:6.1f} µs | naive/exact {nm / m:4.2f}×  (n={args.n})")
+              f"median {nm:6.1f} µs  p99 {np99:6.1f} µs | naive/exact {nm / m:4.2f}× | "
+              f"dilated μ={args.dilation:g}: median {dm:6.1f} µs  p99 {dp99:6.1f} µs  (n={args.n})")
 
 
 if __name__ == "__main__":

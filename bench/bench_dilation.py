@@ -5,7 +5,8 @@
 
 Random free starts (positions and headings, seeded) in the config's room, each simulated on
 the ideal unicycle (robotd.offline.sim.simulate) with the config's `limits` applied between
-controller and plant as the daemon does. Per field: arrival %, heading and position error at
+controller and plant as the daemon does; `--plant hardware` puts actuator lag, skid slip and
+mocap noise between them instead (errors then are of the true pose). Per field: arrival %, heading and position error at
 arrival (p50/p95/max), arrival time (p50/p95), min clearance, collisions — then the shipped
 scenarios S1, S2 (hybrid) and S3 from their own starts. The arrival tolerance defaults to the
 config's; `--arrive-cm/--arrive-deg` tighten it (the heading error at arrival can never exceed
@@ -28,8 +29,9 @@ from robotd.config import loader as config
 from robotd.control.controller import Command, Controller
 from robotd.control.limits import Limits
 from robotd.control.world import Pose
-from robotd.offline.sim import SimResult, simulate
+from robotd.offline.sim import SimResult, Trajectory, pose_errors, simulate
 from robotd.offline.worldgen import random_free_pose
+from robotd.plant.robot import BaseModel, SimRobot
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -56,7 +58,60 @@ class LimitedController:
         return replace(cmd, v=v, omega=w)
 
 
-def run(cfg: config.Config, start: Pose, duration: float | None = None) -> SimResult:
+@dataclass(frozen=True)
+class HardwareLike:
+    """What `--plant hardware` adds to the ideal unicycle: the numbers issue #11 measured by hand
+    on the demo (first-order actuator lag, skid slip of the turn rate, mocap noise)."""
+
+    lag_s: float = 0.15
+    slip: float = 0.3
+    noise_m: float = 0.001
+    noise_deg: float = 0.3
+
+
+class _SimTime:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+
+def run_hardware_like(cfg: config.Config, start: Pose, plant: HardwareLike, seed: int,
+                      duration: float | None = None) -> SimResult:
+    """The loop of `simulate`, but the controller sees a noisy pose of a SimRobot (lag, slip); the
+    errors reported are of the robot's true pose when the controller declared arrival."""
+    clock = _SimTime()
+    robot = SimRobot(clock, start.x, start.y, start.theta, BaseModel(plant.lag_s, plant.slip))
+    ctl = LimitedController(cfg.make_controller(), cfg.limits, cfg.sim.dt)
+    ctl.reset()
+    rng = random.Random(seed)
+    sn, sa = plant.noise_m, math.radians(plant.noise_deg)
+    dt, steps = cfg.sim.dt, int(round((duration or cfg.sim.duration_s) / cfg.sim.dt))
+    min_clear = cfg.world.clearance(start.x, start.y)
+    reason, detail = "timeout", ""
+    for i in range(steps + 1):
+        clock.t = i * dt
+        x, y, th = robot.pose()
+        cmd = ctl.compute(x + rng.gauss(0, sn), y + rng.gauss(0, sn), th + rng.gauss(0, sa), clock.t)
+        if cmd.arrived:
+            reason = "arrived"
+            break
+        robot.command(cmd.v, cmd.omega)
+        c = cfg.world.clearance(*robot.pose()[:2]) if i < steps else min_clear
+        min_clear = min(min_clear, c)
+        if c <= 0.0:
+            reason, detail = "fault", "collision"
+            break
+    x, y, th = robot.pose()
+    pe, he = pose_errors(cfg.goal, x, y, th)
+    return SimResult(reason == "arrived", reason, Pose(x, y, th), pe, he, min_clear, clock.t, Trajectory(), detail)
+
+
+def run(cfg: config.Config, start: Pose, duration: float | None = None,
+        plant: HardwareLike | None = None, seed: int = 0) -> SimResult:
+    if plant is not None:
+        return run_hardware_like(cfg, start, plant, seed, duration)
     ctl = LimitedController(cfg.make_controller(), cfg.limits, cfg.sim.dt)
     return simulate(cfg.world, cfg.goal, start, ctl, cfg.sim.dt, duration or cfg.sim.duration_s)
 
@@ -98,6 +153,12 @@ def main() -> None:
     ap.add_argument("--arrive-deg", type=float, default=None)
     ap.add_argument("--duration", type=float, default=None, help="mission timeout, s (default: the config's)")
     ap.add_argument("--clearance", type=float, default=0.05, help="least clearance of a random start, m")
+    ap.add_argument("--plant", choices=("ideal", "hardware"), default="ideal",
+                    help="hardware: actuator lag 0.15 s, 30 %% skid slip, mocap noise 1 mm / 0.3° (true pose reported)")
+    ap.add_argument("--lag", type=float, default=HardwareLike.lag_s, help="hardware plant: actuator lag, s")
+    ap.add_argument("--slip", type=float, default=HardwareLike.slip, help="hardware plant: turn-rate slip, 0..1")
+    ap.add_argument("--noise-mm", type=float, default=1000 * HardwareLike.noise_m, help="hardware plant: mocap σ, mm")
+    ap.add_argument("--noise-deg", type=float, default=HardwareLike.noise_deg, help="hardware plant: mocap σ, °")
     args = ap.parse_args()
     base = config.load(args.config)
     ctl = base.controller
@@ -108,13 +169,16 @@ def main() -> None:
     base = replace(base, controller=ctl)
     rng = random.Random(args.seed)
     starts = [random_free_pose(rng, base.world, args.clearance) for _ in range(args.n)]
-    print(f"{Path(args.config).name}: {args.n} random free starts (seed {args.seed}), limits applied, "
+    plant = (HardwareLike(args.lag, args.slip, args.noise_mm / 1000.0, args.noise_deg)
+             if args.plant == "hardware" else None)
+    print(f"{Path(args.config).name}: {args.n} random free starts (seed {args.seed}), {plant or 'ideal plant'}, "
+          "limits applied, "
           f"arrival {100 * ctl.arrive_position_m:g} cm / {math.degrees(ctl.arrive_heading_rad):g}°, "
           f"timeout {args.duration or base.sim.duration_s:g} s")
     for mu in (float(s) for s in args.dilations.split(",")):
         cfg = replace(base, dilation=mu)
         t0 = time.perf_counter()
-        row = Row(mu, [run(cfg, s, args.duration) for s in starts])
+        row = Row(mu, [run(cfg, s, args.duration, plant, args.seed + k) for k, s in enumerate(starts)])
         print(row.line() + f"  [{time.perf_counter() - t0:.0f} s wall]", flush=True)
         failed = [(s, r) for s, r in zip(starts, row.results) if not r.arrived]  # noqa: B905
         for s, r in failed[:5]:
@@ -128,7 +192,7 @@ def main() -> None:
                      ) if args.arrive_cm is not None or args.arrive_deg is not None else sc
         cells = []
         for mu in (float(s) for s in args.dilations.split(",")):
-            r = run(replace(sc, dilation=mu), sc.start, args.duration)
+            r = run(replace(sc, dilation=mu), sc.start, args.duration, plant, args.seed)
             cells.append(f"μ = {mu:g}: {r.reason} {r.duration_s:5.2f} s, {100 * r.position_error_m:.2f} cm, "
                          f"{r.heading_error_deg:.2f}°, clearance {r.min_clearance_m:.3f} m")
         print(f"  {name:22s} " + " | ".join(cells))

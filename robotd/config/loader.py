@@ -23,9 +23,12 @@ from robotd.runtime.loop import LoopParams
 from robotd.runtime.outliers import GateParams
 from robotd.telemetry.bus import DEFAULT_ENDPOINT, BusSettings
 
-# field.dilation: μ of the early-alignment dipole. μ ≥ 1 (below 1 aligns later than the paper);
-# the bound keeps ∂ψ/∂y = μ/|x| on the goal's x-axis, hence the feed-forward, tame.
-DEFAULT_DILATION = 1.0
+# field.dilation: μ of the early-alignment dipole, and field.dilation_radius: r_c, inside which it
+# fades back to the paper's field (docs/math.md §6; the defaults are chosen by bench/bench_dilation.py).
+# μ ≥ 1 (below 1 aligns later than the paper); the bound keeps ∂ψ/∂y = μ/|x| on the goal's x-axis,
+# hence the feed-forward, tame.
+DEFAULT_DILATION = 2.0
+DEFAULT_DILATION_RADIUS = 0.05
 MAX_DILATION = 10.0
 
 
@@ -57,7 +60,8 @@ class Config:
     outliers: GateParams | None = field(default_factory=GateParams)
     lam_setting: float | None = None  # None: λ was chosen automatically
     telemetry: BusSettings = field(default_factory=BusSettings)
-    dilation: float = 1.0  # μ of the early-alignment dipole (docs/math.md); 1 = the paper's field
+    dilation: float = DEFAULT_DILATION  # μ of the early-alignment dipole (docs/math.md §6); 1 = the paper's field
+    dilation_radius: float = DEFAULT_DILATION_RADIUS  # r_c, m: the dilation fades out inside it
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -66,7 +70,7 @@ class Config:
     def reference_field(self, goal: Pose | None = None) -> ReferenceField:
         g = goal or self.goal
         pot = self.world.potential(g, self.kappa, self.lam, self.rho0)
-        return ReferenceField(pot, (g.x, g.y, g.theta), self.a, self.dilation)
+        return ReferenceField(pot, (g.x, g.y, g.theta), self.a, self.dilation, self.dilation_radius)
 
     def make_controller(self, goal: Pose | None = None) -> Controller:
         return Controller(self.reference_field(goal), self.controller)
@@ -133,6 +137,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
     if not 1.0 <= dilation <= MAX_DILATION:
         raise ConfigError("field.dilation", f"expected a number from 1 (the paper's field) to {MAX_DILATION:g} "
                                             f"(stronger early alignment), got {dilation:g}")
+    dilation_radius = f.number("dilation_radius", DEFAULT_DILATION_RADIUS, ge=0)
     f.done()
 
     c = top.section("controller")
@@ -231,7 +236,8 @@ def parse(data: Any, path: str = "<config>") -> Config:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation)
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation,
+                  dilation_radius)
 
 
 class MultiConfigError(ConfigError):

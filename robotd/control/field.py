@@ -8,11 +8,12 @@ sit under the same dipole construction.
 Conventions: sgn(0) = +1, so on the positive x-axis of G the field takes its
 y ≥ 0 branch (Γ is discontinuous there by design, Lemma 3).
 
-Early alignment (docs/math.md, "The dilated dipole"): the angle the dipole rotates by
-is taken of the dilated point (x, μy), ψ = atan2(μy, x). μ = 1 is the paper's field;
-μ > 1 bends the integral curves near the goal from circles y ∝ x² to y ∝ |x|^(1+μ),
-so the robot joins the goal's x-axis early and its heading reference settles sooner.
-Only the rotation angle changes, never |F|: F still vanishes exactly where ∇φ does.
+Early alignment (docs/math.md §6): the angle the dipole rotates by is taken of the
+dilated point (x, m·y), ψ = atan2(m y, x), m = μ away from the goal and fading to 1
+inside r_c. μ = 1 is the paper's field; μ > 1 bends the integral curves from circles
+y ∝ x² towards y ∝ |x|^(1+μ), so the robot joins the goal's x-axis early and its heading
+reference settles sooner. Only the rotation angle changes, never |F|: F still vanishes
+exactly where ∇φ does.
 """
 
 from __future__ import annotations
@@ -41,16 +42,27 @@ class FieldSample:
         return math.atan2(self.F[1], self.F[0])
 
 
-def dipole_angle(qx: float, qy: float, mu: float) -> tuple[float, float, float]:
-    """ψ = atan2(μy, x) at goal-frame q, with ∂ψ/∂x and ∂ψ/∂y (0 at q = 0, where ψ has none).
+def dipole_angle(qx: float, qy: float, mu: float, rc: float = 0.0) -> tuple[float, float, float]:
+    """ψ = atan2(m(r)·y, x) at goal-frame q, with ∂ψ/∂x and ∂ψ/∂y (0 at q = 0, where ψ has none).
 
+    m(r) = 1 + (μ − 1) r²/(r² + r_c²): the dilation μ away from the goal, fading to 1 (the paper's
+    circles, half as sensitive to position noise) inside r_c; r_c = 0 dilates all the way in.
     This one function is the whole of the dilation: z = s_d ψ + π sgn(y)(1 − s_d).
     """
-    my = mu * qy
-    d = qx * qx + my * my
+    r2 = qx * qx + qy * qy
+    if rc > 0.0 and mu != 1.0:
+        e = r2 + rc * rc
+        m = 1.0 + (mu - 1.0) * r2 / e
+        k = 2.0 * (mu - 1.0) * rc * rc / (e * e)  # ∇m = k·q
+        mx, my = k * qx, k * qy
+    else:
+        m, mx, my = mu, 0.0, 0.0
+    Y = m * qy
+    d = qx * qx + Y * Y
     if d > 0.0:
-        return math.atan2(my, qx), -my / d, mu * qx / d
-    return math.atan2(my, qx), 0.0, 0.0
+        # ψ = atan2(Y, x) with ∇Y = y∇m + m e_y
+        return math.atan2(Y, qx), (qx * qy * mx - Y) / d, qx * (qy * my + m) / d
+    return math.atan2(Y, qx), 0.0, 0.0
 
 
 def switch(phi: float, a: float) -> float:
@@ -61,18 +73,22 @@ def switch(phi: float, a: float) -> float:
 
 
 class ReferenceField:
-    """F and DF for a potential, a goal pose, the switch parameter ``a`` and the dilation μ
-    (1 = the paper's field)."""
+    """F and DF for a potential, a goal pose, the switch parameter ``a`` and the dilation μ with
+    its fade-out radius r_c (μ = 1: the paper's field)."""
 
-    __slots__ = ("potential", "gx", "gy", "gtheta", "a", "dilation", "_c", "_s")
+    __slots__ = ("potential", "gx", "gy", "gtheta", "a", "dilation", "dilation_radius", "_c", "_s")
 
-    def __init__(self, potential: Potential, goal: tuple[float, float, float], a: float, dilation: float = 1.0):
+    def __init__(self, potential: Potential, goal: tuple[float, float, float], a: float, dilation: float = 1.0,
+                 dilation_radius: float = 0.0):
         if not dilation > 0.0:
             raise ValueError(f"dilation must be > 0, got {dilation!r}")
+        if not dilation_radius >= 0.0:
+            raise ValueError(f"dilation_radius must be ≥ 0, got {dilation_radius!r}")
         self.potential = potential
         self.gx, self.gy, self.gtheta = (float(v) for v in goal)
         self.a = float(a)
         self.dilation = float(dilation)
+        self.dilation_radius = float(dilation_radius)
         self._c, self._s = math.cos(self.gtheta), math.sin(self.gtheta)
 
     # --- frames -----------------------------------------------------------------
@@ -113,7 +129,7 @@ class ReferenceField:
             sd = dsd = 0.0
         sx, sy = dsd * gx, dsd * gy
         sgn = 1.0 if qy >= 0.0 else -1.0
-        th, tx, ty = dipole_angle(qx, qy, self.dilation)
+        th, tx, ty = dipole_angle(qx, qy, self.dilation, self.dilation_radius)
         z = sd * th + math.pi * sgn * (1.0 - sd)
         k = th - math.pi * sgn
         zx = k * sx + sd * tx
