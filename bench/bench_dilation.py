@@ -1,7 +1,10 @@
 """The paper's dipole field against the dilated (early-alignment) one, side by side.
 
-    python bench/bench_dilation.py [--n 200] [--seed 11] [--dilations 1,3] [--config configs/lab-s3.yaml]
-                                   [--arrive-cm 2 --arrive-deg 5] [--duration 60]
+    python bench/bench_dilation.py [--n 200] [--seed 11] [--fields 1,2@0.05] [--config configs/lab-s3.yaml]
+                                   [--plant ideal|hardware] [--arrive-cm 2 --arrive-deg 5] [--duration 60]
+
+Each field is μ[@r_c] (field.dilation, field.dilation_radius in m); 1 is the paper's field, and
+the default list compares it with the shipped default.
 
 Random free starts (positions and headings, seeded) in the config's room, each simulated on
 the ideal unicycle (robotd.offline.sim.simulate) with the config's `limits` applied between
@@ -123,9 +126,21 @@ def pct(xs: list[float], p: float) -> float:
     return xs[min(len(xs) - 1, int(math.ceil(p / 100.0 * len(xs))) - 1)]
 
 
+def parse_fields(spec: str) -> list[tuple[float, float]]:
+    out = []
+    for item in spec.split(","):
+        mu, _, rc = item.partition("@")
+        out.append((float(mu), float(rc) if rc else 0.0))
+    return out
+
+
+def label(mu: float, rc: float) -> str:
+    return "paper μ=1" if mu == 1.0 else f"μ={mu:g} r_c={100 * rc:g}cm"
+
+
 @dataclass
 class Row:
-    dilation: float
+    field: tuple[float, float]
     results: list[SimResult]
 
     def line(self) -> str:
@@ -136,7 +151,7 @@ class Row:
         ts = [r.duration_s for r in arr]
         coll = sum(1 for r in rs if r.min_clearance_m <= 0)
         worst = min(r.min_clearance_m for r in rs)
-        return (f"μ = {self.dilation:<4g} arrived {100 * len(arr) / len(rs):5.1f} % ({len(arr)}/{len(rs)})  "
+        return (f"{label(*self.field):17s} arrived {100 * len(arr) / len(rs):5.1f} % ({len(arr)}/{len(rs)})  "
                 f"heading° p50 {pct(he, 50):5.2f} p95 {pct(he, 95):5.2f} max {max(he, default=math.nan):5.2f}  "
                 f"position cm p50 {pct(pe, 50):4.2f} p95 {pct(pe, 95):4.2f} max {max(pe, default=math.nan):4.2f}  "
                 f"time s p50 {pct(ts, 50):5.2f} p95 {pct(ts, 95):5.2f}  "
@@ -148,7 +163,7 @@ def main() -> None:
     ap.add_argument("--config", default=str(ROOT / "configs" / "lab-s3.yaml"))
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--dilations", default="1,3")
+    ap.add_argument("--fields", default=f"1,{config.DEFAULT_DILATION:g}@{config.DEFAULT_DILATION_RADIUS:g}")
     ap.add_argument("--arrive-cm", type=float, default=None)
     ap.add_argument("--arrive-deg", type=float, default=None)
     ap.add_argument("--duration", type=float, default=None, help="mission timeout, s (default: the config's)")
@@ -175,10 +190,11 @@ def main() -> None:
           "limits applied, "
           f"arrival {100 * ctl.arrive_position_m:g} cm / {math.degrees(ctl.arrive_heading_rad):g}°, "
           f"timeout {args.duration or base.sim.duration_s:g} s")
-    for mu in (float(s) for s in args.dilations.split(",")):
-        cfg = replace(base, dilation=mu)
+    fields = parse_fields(args.fields)
+    for mu, rc in fields:
+        cfg = replace(base, dilation=mu, dilation_radius=rc)
         t0 = time.perf_counter()
-        row = Row(mu, [run(cfg, s, args.duration, plant, args.seed + k) for k, s in enumerate(starts)])
+        row = Row((mu, rc), [run(cfg, s, args.duration, plant, args.seed + k) for k, s in enumerate(starts)])
         print(row.line() + f"  [{time.perf_counter() - t0:.0f} s wall]", flush=True)
         failed = [(s, r) for s, r in zip(starts, row.results) if not r.arrived]  # noqa: B905
         for s, r in failed[:5]:
@@ -191,12 +207,12 @@ def main() -> None:
                                             arrive_heading_rad=ctl.arrive_heading_rad)
                      ) if args.arrive_cm is not None or args.arrive_deg is not None else sc
         cells = []
-        for mu in (float(s) for s in args.dilations.split(",")):
-            r = run(replace(sc, dilation=mu), sc.start, args.duration, plant, args.seed)
-            cells.append(f"μ = {mu:g}: {r.reason} {r.duration_s:5.2f} s, {100 * r.position_error_m:.2f} cm, "
+        for mu, rc in fields:
+            r = run(replace(sc, dilation=mu, dilation_radius=rc), sc.start, args.duration, plant, args.seed)
+            cells.append(f"{label(mu, rc)}: {r.reason} {r.duration_s:5.2f} s, {100 * r.position_error_m:.2f} cm, "
                          f"{r.heading_error_deg:.2f}°, clearance {r.min_clearance_m:.3f} m")
         print(f"  {name:22s} " + " | ".join(cells))
-    print(f"(median of per-run figures; machine load at the end: {Path('/proc/loadavg').read_text().split()[:3]})")
+    print(f"(machine load average at the end: {' '.join(Path('/proc/loadavg').read_text().split()[:3])})")
 
 
 if __name__ == "__main__":

@@ -42,6 +42,16 @@ field:
                       # `robotd check` verifies a given value and suggests one
   rho0: auto          # star worlds only: model disk radius; auto = the room's circumscribed
                       # radius (smaller folds the map near the walls)
+  dilation: 2.0       # 1..10; early alignment (docs/math.md §6): the dipole turns ∇φ by the angle
+                      # of (x, μy) in the goal frame instead of (x, y), which bends the paths so the
+                      # robot joins the goal's x-axis early and arrives with its heading. 1 = the
+                      # paper's field exactly. Larger aligns sooner but wants k1·(1+μ) well below k2
+                      # and is more sensitive to position noise near the goal. Chosen by
+                      # bench/bench_dilation.py (lab-s3, 200 random starts, limits applied):
+                      # heading error at arrival p95 4.31° → FIGURE_IDEAL (ideal plant), FIGURE_HW
+                      # (0.15 s lag, 30 % slip, 1 mm / 0.3° noise); arrival time p50 +2 %
+  dilation_radius: 0.05  # m, ≥ 0; inside it the dilation fades back to 1, so the last centimetres
+                      # are the paper's field, half as sensitive to mocap noise; 0 = dilate all the way
 
 controller:
   k1: 1.0             # > 0; v = σ k1 tanh(‖q‖)
