@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robotd import config
-from robotd.control.controller import Controller
+from robotd.control.controller import Controller, ControllerParams
 from robotd.control.field import ReferenceField, dipole_angle
 from robotd.offline.check import field_stationary_points, new_stationary_points, run_check
 from robotd.offline.sim import simulate
@@ -339,3 +339,35 @@ def test_dilated_field_arrives_with_the_heading_when_only_position_is_asked(name
         assert r.arrived and r.min_clearance_m > 0
         out[label] = r.heading_error_deg
     assert out["dilated"] < 1.0 and out["dilated"] < 0.6 * out["paper"], out
+
+
+def test_random_worlds_with_the_default_dilation_never_collide_and_arrive():
+    """The same Monte Carlo as for the paper's field (tests/test_random_worlds.py), sphere and star
+    worlds, with the shipped default dilation: no collision, and it arrives where the paper's does."""
+    rng = random.Random(20261214)
+    mu, rc = config.DEFAULT_DILATION, config.DEFAULT_DILATION_RADIUS
+    arrived = {1.0: 0, mu: 0}
+    runs = 0
+    for k in range(40):
+        n = rng.randint(1, 3)
+        if k % 2:
+            world, kappa = random_sphere_world(rng, n), 2.0 + 0.5 * n
+            goal = random_free_pose(rng, world, 0.1)
+            pot = world.potential(goal, kappa)
+        else:
+            world, kappa = random_star_world(rng, n), 2.0 + 0.5 * n
+            goal = random_free_pose(rng, world, 0.15)
+            lam = world.choose_lambda(goal, kappa)
+            if lam is None:
+                continue  # refused at load (`lambda: auto`)
+            pot = world.potential(goal, kappa, lam)
+        start = random_free_pose(rng, world, 0.08)
+        runs += 1
+        for m, r in ((1.0, 0.0), (mu, rc)):
+            f = ReferenceField(pot, (goal.x, goal.y, goal.theta), 0.5, m, r)
+            res = simulate(world, goal, start, Controller(f, ControllerParams()), 0.01, 40.0)
+            assert res.min_clearance_m > 0, (k, m, res.detail)
+            arrived[m] += res.arrived
+    print(f"\nrandom worlds, {runs} runs: arrived with the paper's field {arrived[1.0]}, dilated {arrived[mu]}")
+    assert runs >= 30
+    assert arrived[mu] >= arrived[1.0] - 1 and arrived[mu] >= 0.95 * runs, (arrived, runs)
