@@ -59,7 +59,8 @@ def stats(us: list[float]) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=20000)
-    ap.add_argument("--dilation", type=float, default=2.0, help="μ of the dilated field timed beside the paper's")
+    ap.add_argument("--dilation", type=float, default=config.DEFAULT_DILATION,
+                    help="μ of the dilated field timed beside the paper's (with the default fade-out radius)")
     args = ap.parse_args()
     rng = random.Random(1)
     s1 = World(Circle(0, 0, 1), (Circle(0.4, 0.4, 0.2),))
@@ -72,17 +73,18 @@ def main() -> None:
         g = g or random_free_pose(rng, world, 0.1)
         pts = [random_free_pose(rng, world, 0.03) for _ in range(500)]
         row = []
-        for cls, mu in ((ReferenceField, 1.0), (NaiveJacobianField, 1.0), (ReferenceField, args.dilation)):
+        paper, dilated = (1.0, 0.0), (args.dilation, config.DEFAULT_DILATION_RADIUS)
+        for cls, (mu, rc) in ((ReferenceField, paper), (NaiveJacobianField, paper), (ReferenceField, dilated)):
             pot = (world.potential(g, cfg.kappa, cfg.lam, cfg.rho0) if cfg
                    else world.potential(g, 2.0 + 0.5 * len(world.obstacles)))
-            field = cls(pot, (g.x, g.y, g.theta), 0.5, mu)
+            field = cls(pot, (g.x, g.y, g.theta), 0.5, mu, rc)
             ctl = Controller(field, ControllerParams(arrive_position_m=1e-9))
             time_controller(ctl, pts, 2000)  # warm-up
             row.append(stats(time_controller(ctl, pts, args.n)))
         (m, p99), (nm, np99), (dm, dp99) = row
         print(f"{name:16s} exact: median {m:6.1f} µs  p99 {p99:6.1f} µs | naive FD Jacobian: "
               f"median {nm:6.1f} µs  p99 {np99:6.1f} µs | naive/exact {nm / m:4.2f}× | "
-              f"dilated μ={args.dilation:g}: median {dm:6.1f} µs  p99 {dp99:6.1f} µs  (n={args.n})")
+              f"dilated μ={mu:g} r_c={rc:g}: median {dm:6.1f} µs  p99 {dp99:6.1f} µs  (n={args.n})")
 
 
 if __name__ == "__main__":
