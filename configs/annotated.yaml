@@ -47,9 +47,10 @@ field:
                       # robot joins the goal's x-axis early and arrives with its heading. 1 = the
                       # paper's field exactly. Larger aligns sooner but wants k1·(1+μ) well below k2
                       # and is more sensitive to position noise near the goal. Chosen by
-                      # bench/bench_dilation.py (lab-s3, 200 random starts, limits applied):
-                      # heading error at arrival p95 4.31° → FIGURE_IDEAL (ideal plant), FIGURE_HW
-                      # (0.15 s lag, 30 % slip, 1 mm / 0.3° noise); arrival time p50 +2 %
+                      # bench/bench_dilation.py (lab-s3, 200 random starts, limits applied, all
+                      # arrive, no collisions): heading error at arrival p95/max 4.31°/5.00° →
+                      # 0.93°/2.63° (ideal plant), 4.84°/5.74° → 2.34°/3.40° (0.15 s lag, 30 % slip,
+                      # 1 mm / 0.3° mocap noise); arrival time p50 +3 %
   dilation_radius: 0.05  # m, ≥ 0; inside it the dilation fades back to 1, so the last centimetres
                       # are the paper's field, half as sensitive to mocap noise; 0 = dilate all the way
 
