@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from robotd.config import Config
@@ -43,19 +44,22 @@ def classify(hxx: float, hxy: float, hyy: float) -> str:
     return "minimum" if tr > 0 else "maximum"
 
 
-def _newton(pot: Potential, world: World, x: float, y: float, step_max: float) -> tuple[float, float] | None:
-    for _ in range(60):
+# A vector function on the plane with its Jacobian: (f1, f2, ∂f1/∂x, ∂f1/∂y, ∂f2/∂x, ∂f2/∂y).
+VectorJet = Callable[[float, float], tuple[float, float, float, float, float, float]]
+
+
+def _newton(fj: VectorJet, world: World, x: float, y: float, step_max: float) -> tuple[float, float] | None:
+    """Newton on f(x, y) = 0 with steps capped at step_max; None if it leaves the free space or stalls."""
+    n = math.inf
+    for _ in range(80):
         try:
-            _, gx, gy, hxx, hxy, hyy = pot.derivs(x, y)
+            f1, f2, a, b, c, d = fj(x, y)
         except (ZeroDivisionError, ValueError):
             return None
-        if not math.isfinite(gx + gy + hxx + hxy + hyy):
+        det = a * d - b * c
+        if not math.isfinite(f1 + f2 + det) or det == 0:
             return None
-        det = hxx * hyy - hxy * hxy
-        if det == 0:
-            return None
-        dx = -(hyy * gx - hxy * gy) / det
-        dy = -(-hxy * gx + hxx * gy) / det
+        dx, dy = -(d * f1 - b * f2) / det, -(-c * f1 + a * f2) / det
         n = math.hypot(dx, dy)
         if n > step_max:
             dx, dy = dx * step_max / n, dy * step_max / n
@@ -63,13 +67,13 @@ def _newton(pot: Potential, world: World, x: float, y: float, step_max: float) -
         if not world.in_free_space(x, y):
             return None
         if n < 1e-12:
-            return x, y
+            break
     return (x, y) if n < 1e-9 else None
 
 
-def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: int = 60) -> list[CriticalPoint]:
-    """Critical points of φ in the free space: Newton from every grid cell whose |∇φ| is a
-    local minimum among its neighbours (plus the goal itself)."""
+def zeros(fj: VectorJet, world: World, first: tuple[float, float], n: int = 60) -> list[tuple[float, float]]:
+    """Zeros of f in the free space: Newton from every grid cell whose |f| is a local minimum among
+    its neighbours. ``first`` (the goal, a known zero) is listed first."""
     x0, x1, y0, y1 = world.bbox()
     size = max(x1 - x0, y1 - y0)
     cells: dict[tuple[int, int], float] = {}
@@ -80,87 +84,51 @@ def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: 
             if not world.in_free_space(x, y):
                 continue
             try:
-                d = pot.derivs(x, y)
+                f1, f2, *_ = fj(x, y)
             except (ZeroDivisionError, ValueError):
                 continue
-            g = math.hypot(d[1], d[2])
+            g = math.hypot(f1, f2)
             if math.isfinite(g):
                 cells[(i, j)] = g
                 coords[(i, j)] = (x, y)
     seeds = [coords[k] for k, g in cells.items()
              if all(cells.get((k[0] + a, k[1] + b), math.inf) >= g for a in (-1, 0, 1) for b in (-1, 0, 1))]
-    found: list[tuple[float, float]] = [goal]
+    found: list[tuple[float, float]] = [first]
     for sx, sy in seeds:
-        p = _newton(pot, world, sx, sy, 0.5 * size / n)
+        p = _newton(fj, world, sx, sy, 0.5 * size / n)
         if p is not None and all(math.hypot(p[0] - q[0], p[1] - q[1]) > 1e-5 for q in found):
             found.append(p)
+    return found
+
+
+def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: int = 60) -> list[CriticalPoint]:
+    """Critical points of φ in the free space (zeros of ∇φ, the goal first), classified by the Hessian."""
+
+    def grad(x: float, y: float):
+        _, gx, gy, hxx, hxy, hyy = pot.derivs(x, y)
+        return gx, gy, hxx, hxy, hxy, hyy
+
     out = []
-    for k, (x, y) in enumerate(found):
+    for k, (x, y) in enumerate(zeros(grad, world, goal, n)):
         _, _, _, hxx, hxy, hyy = pot.derivs(x, y)
         out.append(CriticalPoint(x, y, classify(hxx, hxy, hyy), is_goal=(k == 0)))
     return out
 
 
-def _newton_field(field: ReferenceField, world: World, qx: float, qy: float,
-                  step_max: float) -> tuple[float, float] | None:
-    """Newton on F(q) = 0 in the goal frame with the exact DF; None if it leaves the free space or stalls."""
-    n = math.inf
-    for _ in range(80):
-        try:
-            s = field.sample(qx, qy)
-        except (ZeroDivisionError, ValueError):
-            return None
-        (fx, fy), (a, b, c, d) = s.F, s.DF
-        det = a * d - b * c
-        if not math.isfinite(fx + fy + det) or det == 0:
-            return None
-        dx, dy = -(d * fx - b * fy) / det, -(-c * fx + a * fy) / det
-        n = math.hypot(dx, dy)
-        if n > step_max:
-            dx, dy = dx * step_max / n, dy * step_max / n
-        qx, qy = qx + dx, qy + dy
-        if not world.in_free_space(*field.to_world(qx, qy)):
-            return None
-        if n < 1e-12:
-            break
-    return (qx, qy) if n < 1e-9 else None
-
-
 def field_stationary_points(field: ReferenceField, world: World, n: int = 60) -> list[tuple[float, float]]:
-    """Points of the free space (world frame) where F vanishes, the goal first.
+    """Points of the free space (world frame) where the reference field F vanishes, the goal first.
 
-    Seeds are the grid cells where |F| is a local minimum among their neighbours. F jumps across
-    the goal's positive x-axis (Lemma 3): Newton can stall on that line where F reverses without
-    vanishing; such ends are no zeros and are dropped by the convergence test."""
-    x0, x1, y0, y1 = world.bbox()
-    size = max(x1 - x0, y1 - y0)
-    cells: dict[tuple[int, int], float] = {}
-    coords: dict[tuple[int, int], tuple[float, float]] = {}
-    for i in range(n):
-        for j in range(n):
-            x, y = x0 + (x1 - x0) * (i + 0.5) / n, y0 + (y1 - y0) * (j + 0.5) / n
-            if not world.in_free_space(x, y):
-                continue
-            q = field.to_goal(x, y)
-            try:
-                fx, fy = field.sample(*q).F
-            except (ZeroDivisionError, ValueError):
-                continue
-            g = math.hypot(fx, fy)
-            if math.isfinite(g):
-                cells[(i, j)] = g
-                coords[(i, j)] = q
-    seeds = [coords[k] for k, g in cells.items()
-             if all(cells.get((k[0] + a, k[1] + b), math.inf) >= g for a in (-1, 0, 1) for b in (-1, 0, 1))]
-    found: list[tuple[float, float]] = [(field.gx, field.gy)]
-    for sx, sy in seeds:
-        q = _newton_field(field, world, sx, sy, 0.5 * size / n)
-        if q is None:
-            continue
-        p = field.to_world(*q)
-        if all(math.hypot(p[0] - f[0], p[1] - f[1]) > 1e-5 for f in found):
-            found.append(p)
-    return found
+    F jumps across the goal's positive x-axis (Lemma 3): Newton can stall on that line, where F
+    reverses without vanishing; such ends are no zeros and the convergence test drops them."""
+    c, s = math.cos(field.gtheta), math.sin(field.gtheta)
+
+    def f_of_world(x: float, y: float):
+        smp = field.sample(*field.to_goal(x, y))
+        a, b, cc, d = smp.DF
+        # F is computed in G, q = R(−θ_g)(p − g): its Jacobian in p is DF·R(−θ_g)
+        return (*smp.F, a * c - b * s, a * s + b * c, cc * c - d * s, cc * s + d * c)
+
+    return zeros(f_of_world, world, (field.gx, field.gy), n)
 
 
 def new_stationary_points(stationary: list[tuple[float, float]], cps: list[CriticalPoint],
