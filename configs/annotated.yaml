@@ -43,6 +43,17 @@ field:
                       # `robotd check` verifies a given value and suggests one
   rho0: auto          # star worlds only: model disk radius; auto = the room's circumscribed
                       # radius (smaller folds the map near the walls)
+  dilation: 2.0       # 1..10; early alignment (docs/math.md §6): the dipole turns ∇φ by the angle
+                      # of (x, μy) in the goal frame instead of (x, y), which bends the paths so the
+                      # robot joins the goal's x-axis early and arrives with its heading. 1 = the
+                      # paper's field exactly. Larger aligns sooner but wants k1·(1+μ) well below k2
+                      # and is more sensitive to position noise near the goal. Chosen by
+                      # bench/bench_dilation.py (lab-s3, 200 random starts, limits applied, all
+                      # arrive, no collisions): heading error at arrival p95/max 4.31°/5.00° →
+                      # 0.93°/2.63° (ideal plant), 4.84°/5.74° → 2.34°/3.40° (0.15 s lag, 30 % slip,
+                      # 1 mm / 0.3° mocap noise); arrival time p50 +3 %
+  dilation_radius: 0.05  # m, ≥ 0; inside it the dilation fades back to 1, so the last centimetres
+                      # are the paper's field, half as sensitive to mocap noise; 0 = dilate all the way
 
 controller:
   k1: 1.0             # > 0; v = σ k1 tanh(‖q‖)

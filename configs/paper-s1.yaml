@@ -10,7 +10,7 @@ world:
     - {center: [0.4, 0.4], radius: 0.2}
 goal: {x: 0.0, y: 0.0, theta_deg: 0.0}
 start: {x: 0.5, y: 0.7, theta_deg: -90.0}
-field: {kappa: 2.0, a: 0.5}
+field: {kappa: 2.0, a: 0.5, dilation: 1}  # the paper's own field (Fig. 5); robotd's default dilates it (docs/math.md)
 controller:
   k1: 1.0
   k2: 10.0

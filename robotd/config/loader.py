@@ -37,6 +37,14 @@ COORD_M = 1000.0  # |x|, |y| of any point, m
 SIZE_M = (1e-3, 1000.0)  # radii and semi-axes, m
 MAX_OBSTACLES = 200
 
+# field.dilation: μ of the early-alignment dipole, and field.dilation_radius: r_c, inside which it
+# fades back to the paper's field (docs/math.md §6; the defaults are chosen by bench/bench_dilation.py).
+# μ ≥ 1 (below 1 aligns later than the paper); the bound keeps ∂ψ/∂y = μ/|x| on the goal's x-axis,
+# hence the feed-forward, tame.
+DEFAULT_DILATION = 2.0
+DEFAULT_DILATION_RADIUS = 0.05
+MAX_DILATION = 10.0
+
 
 @dataclass(frozen=True)
 class SimParams:
@@ -66,6 +74,8 @@ class Config:
     outliers: GateParams | None = field(default_factory=GateParams)
     lam_setting: float | None = None  # None: λ was chosen automatically
     telemetry: BusSettings = field(default_factory=BusSettings)
+    dilation: float = DEFAULT_DILATION  # μ of the early-alignment dipole (docs/math.md §6); 1 = the paper's field
+    dilation_radius: float = DEFAULT_DILATION_RADIUS  # r_c, m: the dilation fades out inside it
     motion: MotionParams = field(default_factory=MotionParams)
 
     def adapter_node(self, which: str) -> Node:
@@ -75,7 +85,7 @@ class Config:
     def reference_field(self, goal: Pose | None = None) -> ReferenceField:
         g = goal or self.goal
         pot = self.world.potential(g, self.kappa, self.lam, self.rho0)
-        return ReferenceField(pot, (g.x, g.y, g.theta), self.a)
+        return ReferenceField(pot, (g.x, g.y, g.theta), self.a, self.dilation, self.dilation_radius)
 
     def make_controller(self, goal: Pose | None = None) -> Controller:
         return Controller(self.reference_field(goal), self.controller)
@@ -241,6 +251,11 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
     a = f.number("a", 0.5, gt=0, lt=1)
     lam_setting = _lambda_setting(f)
     rho0 = f.number("rho0", gt=0) if f.raw("rho0", "auto") != "auto" else None
+    dilation = f.number("dilation", DEFAULT_DILATION)
+    if not 1.0 <= dilation <= MAX_DILATION:
+        raise ConfigError("field.dilation", f"expected a number from 1 (the paper's field) to {MAX_DILATION:g} "
+                                            f"(stronger early alignment), got {dilation:g}")
+    dilation_radius = f.number("dilation_radius", DEFAULT_DILATION_RADIUS, ge=0)
     f.done()
 
     c = top.section("controller")
@@ -325,7 +340,8 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, motion)
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation,
+                  dilation_radius, motion)
 
 
 def zenoh_config_problem(p: Path) -> str | None:

@@ -3,7 +3,10 @@
 - the room-to-disk map h is orientation-preserving on the free space (min det Dh > 0,
   from a dense grid refined by local search);
 - the critical points of φ̃ (found by Newton's method from grid seeds, classified by
-  the Hessian): the goal must be the only minimum, every other one a saddle.
+  the Hessian): the goal must be the only minimum, every other one a saddle;
+- the stationary points of the reference field F itself (Newton on F with its exact
+  Jacobian): each must be one of φ's critical points, so the dipole — dilated or not —
+  adds none (docs/math.md: F = R(z)∇φ and a rotation never vanishes).
 
 When κ or λ is too small it says so and suggests a value that passes.
 """
@@ -12,10 +15,12 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from robotd.config import Config
 from robotd.config.schema import ConfigError, Node, problems_of
+from robotd.control.field import ReferenceField
 from robotd.control.navigation import Potential
 from robotd.control.world import Pose, World
 
@@ -40,19 +45,22 @@ def classify(hxx: float, hxy: float, hyy: float) -> str:
     return "minimum" if tr > 0 else "maximum"
 
 
-def _newton(pot: Potential, world: World, x: float, y: float, step_max: float) -> tuple[float, float] | None:
-    for _ in range(60):
+# A vector function on the plane with its Jacobian: (f1, f2, ∂f1/∂x, ∂f1/∂y, ∂f2/∂x, ∂f2/∂y).
+VectorJet = Callable[[float, float], tuple[float, float, float, float, float, float]]
+
+
+def _newton(fj: VectorJet, world: World, x: float, y: float, step_max: float) -> tuple[float, float] | None:
+    """Newton on f(x, y) = 0 with steps capped at step_max; None if it leaves the free space or stalls."""
+    n = math.inf
+    for _ in range(80):
         try:
-            _, gx, gy, hxx, hxy, hyy = pot.derivs(x, y)
+            f1, f2, a, b, c, d = fj(x, y)
         except (ZeroDivisionError, ValueError):
             return None
-        if not math.isfinite(gx + gy + hxx + hxy + hyy):
+        det = a * d - b * c
+        if not math.isfinite(f1 + f2 + det) or det == 0:
             return None
-        det = hxx * hyy - hxy * hxy
-        if det == 0:
-            return None
-        dx = -(hyy * gx - hxy * gy) / det
-        dy = -(-hxy * gx + hxx * gy) / det
+        dx, dy = -(d * f1 - b * f2) / det, -(-c * f1 + a * f2) / det
         n = math.hypot(dx, dy)
         if n > step_max:
             dx, dy = dx * step_max / n, dy * step_max / n
@@ -60,13 +68,13 @@ def _newton(pot: Potential, world: World, x: float, y: float, step_max: float) -
         if not world.in_free_space(x, y):
             return None
         if n < 1e-12:
-            return x, y
+            break
     return (x, y) if n < 1e-9 else None
 
 
-def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: int = 60) -> list[CriticalPoint]:
-    """Critical points of φ in the free space: Newton from every grid cell whose |∇φ| is a
-    local minimum among its neighbours (plus the goal itself)."""
+def zeros(fj: VectorJet, world: World, first: tuple[float, float], n: int = 60) -> list[tuple[float, float]]:
+    """Zeros of f in the free space: Newton from every grid cell whose |f| is a local minimum among
+    its neighbours. ``first`` (the goal, a known zero) is listed first."""
     x0, x1, y0, y1 = world.bbox()
     size = max(x1 - x0, y1 - y0)
     cells: dict[tuple[int, int], float] = {}
@@ -77,25 +85,57 @@ def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: 
             if not world.in_free_space(x, y):
                 continue
             try:
-                d = pot.derivs(x, y)
+                f1, f2, *_ = fj(x, y)
             except (ZeroDivisionError, ValueError):
                 continue
-            g = math.hypot(d[1], d[2])
+            g = math.hypot(f1, f2)
             if math.isfinite(g):
                 cells[(i, j)] = g
                 coords[(i, j)] = (x, y)
     seeds = [coords[k] for k, g in cells.items()
              if all(cells.get((k[0] + a, k[1] + b), math.inf) >= g for a in (-1, 0, 1) for b in (-1, 0, 1))]
-    found: list[tuple[float, float]] = [goal]
+    found: list[tuple[float, float]] = [first]
     for sx, sy in seeds:
-        p = _newton(pot, world, sx, sy, 0.5 * size / n)
+        p = _newton(fj, world, sx, sy, 0.5 * size / n)
         if p is not None and all(math.hypot(p[0] - q[0], p[1] - q[1]) > 1e-5 for q in found):
             found.append(p)
+    return found
+
+
+def critical_points(pot: Potential, world: World, goal: tuple[float, float], n: int = 60) -> list[CriticalPoint]:
+    """Critical points of φ in the free space (zeros of ∇φ, the goal first), classified by the Hessian."""
+
+    def grad(x: float, y: float):
+        _, gx, gy, hxx, hxy, hyy = pot.derivs(x, y)
+        return gx, gy, hxx, hxy, hxy, hyy
+
     out = []
-    for k, (x, y) in enumerate(found):
+    for k, (x, y) in enumerate(zeros(grad, world, goal, n)):
         _, _, _, hxx, hxy, hyy = pot.derivs(x, y)
         out.append(CriticalPoint(x, y, classify(hxx, hxy, hyy), is_goal=(k == 0)))
     return out
+
+
+def field_stationary_points(field: ReferenceField, world: World, n: int = 60) -> list[tuple[float, float]]:
+    """Points of the free space (world frame) where the reference field F vanishes, the goal first.
+
+    F jumps across the goal's positive x-axis (Lemma 3): Newton can stall on that line, where F
+    reverses without vanishing; such ends are no zeros and the convergence test drops them."""
+    c, s = math.cos(field.gtheta), math.sin(field.gtheta)
+
+    def f_of_world(x: float, y: float):
+        smp = field.sample(*field.to_goal(x, y))
+        a, b, cc, d = smp.DF
+        # F is computed in G, q = R(−θ_g)(p − g): its Jacobian in p is DF·R(−θ_g)
+        return (*smp.F, a * c - b * s, a * s + b * c, cc * c - d * s, cc * s + d * c)
+
+    return zeros(f_of_world, world, (field.gx, field.gy), n)
+
+
+def new_stationary_points(stationary: list[tuple[float, float]], cps: list[CriticalPoint],
+                          tol: float = 1e-4) -> list[tuple[float, float]]:
+    """The stationary points of F that are not critical points of φ (within ``tol`` m)."""
+    return [p for p in stationary if not any(math.hypot(p[0] - c.x, p[1] - c.y) <= tol for c in cps)]
 
 
 def min_det_dh(pot: Potential, world: World, n: int = 80) -> tuple[float, tuple[float, float] | None]:
@@ -169,11 +209,19 @@ def run_check(cfg: Config) -> dict:
     goal_cp = cps[0]
     if goal_cp.kind != "minimum":
         problems.append(f"the goal is a {goal_cp.kind} of φ, not its minimum")
+    field = cfg.reference_field()
+    stationary = field_stationary_points(field, world)
+    for x, y in new_stationary_points(stationary, cps):
+        problems.append(f"field.dilation = {cfg.dilation:g}: the reference field F vanishes at ({x:.3f}, {y:.3f}) "
+                        "where φ has no critical point (a trap the robot could stop in); "
+                        "try field.dilation: 1 (the paper's field)")
     return {
         "valid": not problems,
         "problems": problems,
         "min_det_dh": mdet,
         "critical_points": [{"x": c.x, "y": c.y, "kind": c.kind, "goal": c.is_goal} for c in cps],
+        "dilation": cfg.dilation,
+        "field_stationary_points": [{"x": x, "y": y} for x, y in stationary],
         "kappa": cfg.kappa,
         "lambda": cfg.lam if not world.is_sphere_world else None,
         "rho0": getattr(pot, "rho0", None),
