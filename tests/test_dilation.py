@@ -286,7 +286,9 @@ def test_bad_dilation_is_refused_naming_the_field(tmp_path, key, bad):
     data = yaml.safe_load((ROOT / "configs" / "paper-s1.yaml").read_text())
     data["field"][key] = bad
     r = robotd("check", str(write(tmp_path, data)), "--json")
-    assert r.returncode == 2 and r.stdout == ""
+    assert r.returncode == 2
+    out = json.loads(r.stdout)  # --json: one object, naming the field
+    assert [p["field"] for p in out["problems"]] == [f"field.{key}"]
     assert r.stderr.startswith(f"robotd: error: field.{key}: ") and r.stderr.count("\n") == 1
     assert "Traceback" not in r.stderr
 
@@ -313,10 +315,16 @@ def test_check_json_reports_the_dilation(tmp_path):
 
 # --- closed loop: the scenarios still arrive, with the heading ---------------------------------
 
+def with_default_dilation(name):
+    """A shipped scenario with robotd's default dilation (paper-s1.yaml pins the paper's own field)."""
+    cfg = config.load(ROOT / "configs" / name)
+    return replace(cfg, dilation=config.DEFAULT_DILATION, dilation_radius=config.DEFAULT_DILATION_RADIUS)
+
+
 @pytest.mark.parametrize("name", ["paper-s1.yaml", "paper-s2-hybrid.yaml", "lab-s3.yaml"])
 @pytest.mark.parametrize("mu_rc", [None, (3.0, 0.0)], ids=str)
 def test_scenarios_arrive_with_the_dilated_field(name, mu_rc):
-    cfg = config.load(ROOT / "configs" / name)  # None: the shipped default dilation
+    cfg = with_default_dilation(name)  # None: the default dilation
     assert cfg.dilation > 1.0
     if mu_rc is not None:
         cfg = replace(cfg, dilation=mu_rc[0], dilation_radius=mu_rc[1])
@@ -331,7 +339,7 @@ def test_dilated_field_arrives_with_the_heading_when_only_position_is_asked(name
     """Arrival on position alone (heading tolerance 180°): the heading the robot brings to the
     2 cm circle is the systemic residual of §6. The default dilation must shrink it below 1°, and
     well below the paper's field's (S1: 0.91° vs 1.78°; S3: 0.85° vs 3.99°)."""
-    cfg = config.load(ROOT / "configs" / name)
+    cfg = with_default_dilation(name)
     ctl = replace(cfg.controller, arrive_position_m=0.02, arrive_heading_rad=math.pi)
     out = {}
     for label, c in (("paper", replace(cfg, dilation=1.0)), ("dilated", cfg)):
