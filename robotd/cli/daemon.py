@@ -19,11 +19,32 @@ from robotd.cli.common import (
 )
 from robotd.config.schema import ConfigError
 
+FoxgloveOpt = Annotated[str | None, typer.Option(
+    "--foxglove", metavar="[HOST:PORT]", is_flag=False, flag_value="127.0.0.1:8765",
+    help="Serve every stream live to Foxglove over WebSocket (loopback; default 127.0.0.1:8765); "
+         "overrides telemetry.foxglove.")]
+
+
+def with_foxglove(cfg, foxglove: str | None):  # noqa: ANN001, ANN201 — Config
+    """The config with ``--foxglove`` applied (validated: loopback only)."""
+    from dataclasses import replace
+
+    from robotd.telemetry.foxglove import parse_listen
+
+    if foxglove is None:
+        return cfg
+    try:
+        parse_listen(foxglove, "--foxglove")
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    return replace(cfg, telemetry=replace(cfg.telemetry, foxglove=foxglove))
+
 
 @app.command()
 def serve(
     config: ConfigArg,
     speed: Annotated[float, typer.Option(help="Clock speed for missions (simulated adapters only).")] = 1.0,
+    foxglove: FoxgloveOpt = None,
 ) -> None:
     """Wait for missions over Zenoh (queryables robotd/<id>/mission/start|abort|status).
 
@@ -35,20 +56,30 @@ def serve(
 
     from robotd.runtime.serve import Server
 
-    cfg = load_config(config)
+    cfg = with_foxglove(load_config(config), foxglove)
     if speed <= 0:
         raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    from robotd.runtime.assemble import start_foxglove
     from robotd.telemetry.bus import BusError
 
     srv = Server(cfg, speed)
+    live: list = []
 
     def ready(s: Server) -> None:
+        if cfg.telemetry.enabled:
+            live.append(start_foxglove(s.bus.session, cfg.telemetry, cfg.robot_id))
         typer.echo(f"serving robotd/{cfg.robot_id}/mission/{{start,abort,status}}", err=True)
 
     try:
         code = asyncio.run(srv.serve(ready))
     except BusError as e:
         raise fail(f"telemetry: {e}") from None
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    finally:
+        for fox in live:
+            if fox is not None:
+                fox.stop()
     raise typer.Exit(code)
 
 
@@ -61,6 +92,7 @@ def run(
     speed: Annotated[float, typer.Option(help="Run the clock N× faster (only with simulated adapters).")] = 1.0,
     as_json: JsonOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+    foxglove: FoxgloveOpt = None,
 ) -> None:
     """Run one mission with the configured pose source and drive, then exit.
 
@@ -71,7 +103,7 @@ def run(
     from robotd.control.world import Pose
     from robotd.runtime import assemble as runtime
 
-    cfg = load_config(config)
+    cfg = with_foxglove(load_config(config), foxglove)
     if speed <= 0:
         raise fail(f"--speed: expected a number > 0, got {speed:g}")
     if goal is not None:

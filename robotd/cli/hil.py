@@ -16,6 +16,7 @@ from robotd.cli.common import (
     load_config,
     parse_goal,
 )
+from robotd.cli.daemon import FoxgloveOpt, with_foxglove
 from robotd.config.schema import ConfigError
 
 
@@ -79,6 +80,7 @@ def demo(
                                               "0.5 % of frames; the outlier gate must reject them.")] = True,
     as_json: JsonOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+    foxglove: FoxgloveOpt = None,
 ) -> None:
     """Hardware-in-the-loop demo, in real time: mock CoroWare firmware on a pseudo-terminal and a
     Vicon-style emitter on loopback, both driven by one simulated robot, and the daemon with the
@@ -87,7 +89,7 @@ def demo(
 
     from robotd_adapters.demo import run_demo, write_serial_log
 
-    cfg = load_config(config)
+    cfg = with_foxglove(load_config(config), foxglove)
     if cfg.start is None:
         raise fail(f"{config}: start: missing (the simulated robot needs a start pose)")
     if baud < 300:

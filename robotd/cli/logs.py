@@ -15,20 +15,43 @@ from robotd.cli.common import (
     load_config,
     stamp,
 )
+from robotd.cli.daemon import FoxgloveOpt, with_foxglove
 from robotd.config.schema import ConfigError
 
 LogArg = Annotated[Path, typer.Argument(help="A robotd MCAP log.", show_default=False)]
+MissionOpt = Annotated[int | None, typer.Option(help="Only mission N (1-based, as listed); default: every mission.")]
+RobotOpt = Annotated[str | None, typer.Option(help="Robot id, for a log holding several.")]
 
 
 def open_log(path: Path):  # noqa: ANN201
     from robotd.telemetry.logread import read_log
+    from robotd.telemetry.recover import is_complete
 
     if not path.is_file():
-        raise fail(f"log not found: {path}")
-    log = read_log(path)
+        raise fail(f"{path}: log not found")
+    try:
+        log = read_log(path)
+    except OSError as e:
+        raise fail(f"{path}: cannot read: {e.strerror}") from None
     if not log.messages:
-        raise fail(f"{path}: no robotd messages in this file (is it an MCAP log of robotd?)")
+        why = f" ({sum(log.skipped.values())} invalid messages skipped)" if log.skipped else ""
+        raise fail(f"{path}: no robotd messages in this log{why}; is it an MCAP log of robotd?")
+    if not is_complete(path):
+        typer.echo(f"robotd: warning: {path}: no summary (the recorder was killed?); read up to the last complete "
+                   f"chunk. `robotd log recover {path}` makes it whole for other tools", err=True)
+    if log.skipped:
+        typer.echo(f"robotd: warning: skipped {sum(log.skipped.values())} messages that do not match their "
+                   f"stream's schema: {log.skipped_text()}", err=True)
     return log
+
+
+def _spans(log, robot: str | None, mission: int | None):  # noqa: ANN001, ANN202
+    from robotd.offline.replay import LogError, select
+
+    try:
+        return select(log, robot, mission)
+    except LogError as e:
+        raise fail(str(e)) from None
 
 
 @app.command()
@@ -36,33 +59,54 @@ def replay(
     log_file: LogArg,
     config: Annotated[Path | None, typer.Option(help="Recompute with this config instead of the one in the log.")]
     = None,
-    robot: Annotated[str | None, typer.Option(help="Robot id, for a log holding several.")] = None,
+    robot: RobotOpt = None,
+    mission: MissionOpt = None,
     republish: Annotated[bool, typer.Option(help="Also republish the log on Zenoh for live viewers.")] = False,
     speed: Annotated[float, typer.Option(help="Republishing speed (with --republish).")] = 1.0,
+    foxglove: FoxgloveOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Feed a recorded run's poses through the controller again and compare the commands
-    with the recorded ones (max and RMS difference). Exit 0 identical, 1 different, 2 usage."""
-    from robotd.offline.replay import config_from_log, recompute
+    with the recorded ones (max and RMS difference), each mission with its own goal and
+    config. Exit 0 identical, 1 different, 2 usage (no such log, robot or mission; no config)."""
+    from robotd.offline.replay import LogError, recompute
 
+    if speed <= 0:
+        raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    if foxglove is not None and not republish:
+        raise fail("--foxglove: only with --republish (it serves the republished log)")
     log = open_log(log_file)
+    _spans(log, robot, mission)
     try:
-        cfg = load_config(config) if config else config_from_log(log)
-        r = recompute(log, cfg if config else None, robot)
+        cfg = load_config(config) if config else None
+        r = recompute(log, cfg, robot, mission)
+    except LogError as e:
+        raise fail(str(e)) from None
     except ConfigError as e:
         raise fail(str(e)) from None
     if republish:
+        from robotd.offline.replay import config_for
         from robotd.telemetry.republish import republish as rp
 
-        r["republished"] = rp(log, cfg.telemetry, speed)
+        base = cfg or config_for(log)
+        try:
+            r["republished"] = rp(log, with_foxglove(base, foxglove).telemetry, speed)
+        except ConfigError as e:
+            raise fail(str(e)) from None
     if as_json:
         typer.echo(json.dumps(r))
     else:
-        md = r["max_abs_diff"]
+        for m in r["missions"]:
+            md = m["max_abs_diff"]
+            verdict = "identical" if m["identical"] else (f"{m['differing_commands']} differ" if m["commands"]
+                                                          else "no commands")
+            typer.echo(f"{m['robot']} mission {m['mission']} (goal {m['goal'][0]:g}, {m['goal'][1]:g}, "
+                       f"{m['goal'][2]:g}°; {m['outcome']}): {m['commands']} commands: {verdict}; "
+                       f"max |Δv| {md['v']:.3g} m/s, max |Δω| {md['omega']:.3g} rad/s")
+        skipped = sum(r["skipped_invalid"].values())
         typer.echo(f"{r['commands']} commands recomputed with the config from {r['config']}: "
-                   f"{'identical' if r['identical'] else str(r['differing_commands']) + ' differ'}; "
-                   f"max |Δv| {md['v']:.3g} m/s, max |Δω| {md['omega']:.3g} rad/s "
-                   f"(in {r['duration_s']:.2f} s)")
+                   f"{'identical' if r['identical'] else str(r['differing_commands']) + ' differ'}"
+                   f"{f'; {skipped} invalid messages skipped' if skipped else ''} (in {r['duration_s']:.2f} s)")
     raise typer.Exit(0 if r["identical"] else 1)
 
 
@@ -70,22 +114,77 @@ def replay(
 def plot(
     log_file: LogArg,
     out: Annotated[Path | None, typer.Option(help="PNG to write (default: next to the log).")] = None,
-    robot: Annotated[str | None, typer.Option(help="Robot id, for a log holding several.")] = None,
+    robot: RobotOpt = None,
+    mission: MissionOpt = None,
+    config: Annotated[Path | None, typer.Option(help="World and goal from this config (a log recorded without "
+                                                     "one, e.g. by a late standalone recorder).")] = None,
 ) -> None:
-    """Plot a recorded run: path with room, obstacles and goal frame; x, y, θ against time with
-    the goal values; v and ω; raw against filtered pose with rejected spikes marked."""
+    """Plot a recorded run, mission by mission: path with room, obstacles and goal frames; x, y, θ
+    against time with the goal values and rejected poses; v and ω before and after the limits;
+    σ with the hybrid controller; each mission's outcome in the title. A log of several robots
+    gives one PNG per robot (<log>-<robot>.png). Exit 0, 2 usage."""
     from robotd.offline import plotting
-    from robotd.offline.replay import config_from_log
+    from robotd.offline.replay import config_for
 
     log = open_log(log_file)
-    try:
-        cfg = config_from_log(log)
-    except ConfigError as e:
-        raise fail(str(e)) from None
-    robot = robot or (log.robots[0] if log.robots else None)
-    out = out or log_file.with_suffix(".png")
-    plotting.save(plotting.log_figure(log, cfg, robot), str(out))
-    typer.echo(str(out))
+    spans = _spans(log, robot, mission)
+    override = load_config(config) if config else None
+    robots = list(dict.fromkeys(sp.robot for sp in spans))
+    for rid in robots:
+        mine = [sp for sp in spans if sp.robot == rid]
+        try:
+            cfgs = [config_for(log, sp, override) for sp in mine]
+        except ConfigError as e:
+            raise fail(str(e)) from None
+        png = out or log_file.with_suffix(".png")
+        if len(robots) > 1:
+            png = png.with_name(f"{png.stem}-{rid}{png.suffix}")
+        plotting.save(plotting.log_figure(log, robot=rid, spans=mine, configs=cfgs), str(png))
+        typer.echo(str(png))
+
+
+log_app = typer.Typer(help="Log maintenance: `robotd log recover FILE`.", no_args_is_help=True)
+app.add_typer(log_app, name="log")
+
+
+@log_app.command("recover")
+def log_recover(
+    log_file: LogArg,
+    out: Annotated[Path | None, typer.Option(help="Where the whole log goes (default <log>-recovered.mcap).")]
+    = None,
+    in_place: Annotated[bool, typer.Option("--in-place", help="Replace the log (kept as <log>.torn).")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Make a log cut short by a crash (SIGKILL, power loss) whole again: every complete chunk is
+    kept, the summary and index are written, so any MCAP reader opens it. Exit 0 (also when the
+    log was already complete: nothing written), 2 not found / not an MCAP file."""
+    from robotd.telemetry.recover import Recovery, is_complete, recover
+
+    if not log_file.is_file():
+        raise fail(f"{log_file}: log not found")
+    if is_complete(log_file):
+        r = Recovery(log_file, None, complete=True)
+    else:
+        dest = log_file.with_name(log_file.stem + "-recovered.mcap") if out is None and not in_place else out
+        if in_place:
+            dest = log_file.with_name(log_file.name + ".recovering")
+        try:
+            r = recover(log_file, dest)
+        except (ValueError, OSError) as e:
+            raise fail(f"{log_file}: cannot recover: {e}") from None
+        if in_place:
+            log_file.replace(log_file.with_name(log_file.name + ".torn"))
+            dest.replace(log_file)
+            r.out = log_file
+    if as_json:
+        typer.echo(json.dumps(r.as_dict()))
+    elif r.complete:
+        typer.echo(f"{log_file}: already complete (summary and index present); nothing to do", err=True)
+    else:
+        d = r.as_dict()
+        typer.echo(f"{r.messages} messages on {r.channels} channels over {d['duration_s']:.2f} s recovered; "
+                   f"{r.torn_bytes} bytes of a torn last chunk dropped → {r.out}", err=True)
+        typer.echo(str(r.out))
 
 
 @app.command()
@@ -122,5 +221,6 @@ def record(
     done.wait(duration or None)
     rec.stop()
     session.close()
-    typer.echo(f"{rec.log.messages} messages, {rec.dropped} dropped → {out}", err=True)
+    bad = f", {sum(rec.invalid.values())} invalid skipped ({rec.log_invalid_text()})" if rec.invalid else ""
+    typer.echo(f"{rec.log.messages} messages, {rec.dropped} dropped{bad} → {out}", err=True)
     typer.echo(str(out))

@@ -203,6 +203,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         record=tn.boolean("record", True),
         log_dir=tn.string("log_dir", "logs"),
         queue_size=tn.integer("queue_size", 10000, ge=10),
+        foxglove=_foxglove_listen(tn),
     )
     tn.done()
     adapters = {}
@@ -222,6 +223,20 @@ def parse(data: Any, path: str = "<config>") -> Config:
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
                   adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry)
+
+
+def _foxglove_listen(tn) -> str | None:  # noqa: ANN001 — the telemetry Node
+    """telemetry.foxglove: {listen: HOST:PORT} — the live view, off unless the section is there."""
+    if not tn.has("foxglove"):
+        return None
+    from robotd.telemetry.foxglove import DEFAULT_LISTEN, parse_listen
+
+    fn = tn.section("foxglove")
+    listen = fn.string("listen", DEFAULT_LISTEN)
+    enabled = fn.boolean("enabled", True)
+    fn.done()
+    parse_listen(listen, "telemetry.foxglove.listen")
+    return listen if enabled else None
 
 
 class MultiConfigError(ConfigError):

@@ -133,59 +133,190 @@ def field_figure(world: World, field: ReferenceField, goal: Pose, n: int = 100, 
     return fig
 
 
-def log_figure(log, cfg, robot: str | None = None) -> Figure:  # noqa: ANN001 — Log, Config
-    """A recorded run: path with room, obstacles and goal; x, y, θ against time with the goal
-    values (Figs. 8–9); v and ω; raw against filtered pose, rejected spikes marked."""
-    def series(stream: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        msgs = log.stream(stream, robot)
-        if not msgs:
-            return (np.zeros(0),) * 4
-        t = np.array([m[1] for m in msgs], dtype=float) / 1e9  # sender's time: right under --speed too
-        x = np.array([m[2]["pose"]["position"]["x"] for m in msgs])
-        y = np.array([m[2]["pose"]["position"]["y"] for m in msgs])
-        q = [m[2]["pose"]["orientation"] for m in msgs]
-        th = np.array([2 * math.atan2(o["z"], o["w"]) for o in q])
-        return t, x, y, th
+def _quat_theta(m: dict) -> float:
+    o = m["pose"]["orientation"]
+    return 2 * math.atan2(o["z"], o["w"])
 
-    raw, filt, rej = series("pose/raw"), series("pose/filtered"), series("pose/rejected")
-    if not len(filt[0]):
-        filt = raw  # no outlier gate in that run
-    t0 = filt[0][0] if len(filt[0]) else 0.0
-    goal = cfg.goal
-    fig = plt.figure(figsize=(13, 8))
-    gs = fig.add_gridspec(5, 2, width_ratios=(1.1, 1))
+
+def _pose_series(log, stream: str, robot: str, span) -> tuple[np.ndarray, ...]:  # noqa: ANN001
+    msgs = log.stream(stream, robot, span)
+    if not msgs:
+        return (np.zeros(0),) * 4
+    t = np.array([m[1] for m in msgs], dtype=float) / 1e9  # sender's time: right under --speed too
+    x = np.array([m[2]["pose"]["position"]["x"] for m in msgs])
+    y = np.array([m[2]["pose"]["position"]["y"] for m in msgs])
+    th = np.array([_quat_theta(m[2]) for m in msgs])
+    return t, x, y, th
+
+
+def _joined(parts: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
+    """Series of several missions end to end, a NaN between them so no line crosses a gap."""
+    if not parts:
+        return (np.zeros(0),) * 4
+    out = []
+    for cols in zip(*parts):
+        pieces = []
+        for c in cols:
+            pieces.extend([np.asarray(c, dtype=float), np.array([np.nan])])
+        out.append(np.concatenate(pieces[:-1]) if pieces else np.zeros(0))
+    return tuple(out)
+
+
+def outcome_line(span, last_pose: tuple[float, float, float] | None, goal: Pose) -> str:  # noqa: ANN001
+    """'mission 2: arrived in 11.8 s, errors 0.9 cm, 1.2°' — or why not."""
+    what = span.state if span.state != "running" else "no final state (log cut short?)"
+    if span.state in ("aborted", "faulted") and (span.detail or span.reason):
+        what += f" ({span.detail or span.reason})"
+    if span.duration_s is not None:
+        what += f" after {span.duration_s:.1f} s"
+    if last_pose is not None:
+        x, y, th = last_pose
+        what += (f", errors {math.hypot(x - goal.x, y - goal.y) * 100:.1f} cm, "
+                 f"{abs(math.degrees(wrap(th - goal.theta))):.1f}°")
+    return f"{span.robot} mission {span.index}: {what}"
+
+
+def log_figure(log, cfg=None, robot: str | None = None, spans=None, configs=None) -> Figure:  # noqa: ANN001
+    """A recorded run, mission by mission: path with room, obstacles and each goal; x, y, θ against
+    time with the goal values (Figs. 8–9), rejected poses marked in every panel; v and ω before and
+    after the limits; σ when the hybrid controller ran; the outcome of each mission as the title.
+    ``spans``/``configs``: the missions to draw and their configs (default: every mission of
+    ``robot`` with ``cfg``)."""
+    robot = robot or (log.robots[0] if log.robots else "")
+    if spans is None:
+        spans = log.missions(robot)
+    if configs is None:
+        configs = [cfg] * len(spans)
+    base = configs[0]
+    t_origin = None
+    paths, raws, rejs, cmd_parts, goals, titles, starts = [], [], [], [], [], [], []
+    for sp, c in zip(spans, configs):
+        raw, filt, rej = (_pose_series(log, s, robot, sp) for s in ("pose/raw", "pose/filtered", "pose/rejected"))
+        if not len(filt[0]):
+            filt = raw  # no outlier gate in that run
+        if t_origin is None and len(filt[0]):
+            t_origin = filt[0][0]
+        cmds = log.stream("cmd", robot, sp)
+        paths.append(filt)
+        raws.append(raw)
+        rejs.append(rej)
+        cmd_parts.append(cmds)
+        goals.append(c.goal)
+        last = (filt[1][-1], filt[2][-1], filt[3][-1]) if len(filt[0]) else None
+        titles.append(outcome_line(sp, last, c.goal))
+        starts.append(filt[0][0] if len(filt[0]) else None)
+    t0 = t_origin or 0.0
+    hybrid = any(c.controller.hybrid for c in configs) or any(m[2].get("sigma", 1) < 0 for cm in cmd_parts
+                                                                for m in cm)
+    rows = 6 if hybrid else 5
+    fig = plt.figure(figsize=(13, 8 + (1.4 if hybrid else 0)))
+    gs = fig.add_gridspec(rows, 2, width_ratios=(1.1, 1))
     ax = fig.add_subplot(gs[:, 0])
-    draw_world(ax, cfg.world, None, goal)
-    ax.plot(filt[1], filt[2], "b-", lw=1.2, label="path (filtered)")
-    if len(rej[0]):
-        ax.plot(rej[1], rej[2], "rx", ms=5, label="rejected poses")
+    draw_world(ax, base.world, None, goals[0])
+    for g in goals[1:]:
+        draw_frame(ax, g, 0.12 * world_size(base.world), label="goal")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (sp, filt, rej) in enumerate(zip(spans, paths, rejs)):
+        col = "b" if len(spans) == 1 else colors[i % len(colors)]
+        ax.plot(filt[1], filt[2], "-", color=col, lw=1.2,
+                label="path (filtered)" if len(spans) == 1 else f"mission {sp.index}")
+        if len(rej[0]):
+            ax.plot(rej[1], rej[2], "rx", ms=5, label="rejected poses" if i == 0 else None)
     ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(f"{log.path.name}: path")
-    e = np.unwrap([wrap(a - goal.theta) for a in filt[3]]) if len(filt[3]) else np.zeros(0)
-    th_deg = np.degrees(goal.theta + e)
-    rows = ((filt[1], raw[1], goal.x, "x [m]"), (filt[2], raw[2], goal.y, "y [m]"),
-            (th_deg, None, goal.theta_deg, "θ [deg]"))
-    for i, (vals, rawvals, g, lab) in enumerate(rows):
-        a = fig.add_subplot(gs[i, 1])
-        if rawvals is not None and len(raw[0]):
-            a.plot(raw[0] - t0, rawvals, color="0.7", lw=0.8, label="raw")
-        a.plot(filt[0] - t0, vals, "b-", lw=1.2, label="filtered")
-        if len(rej[0]) and i < 2:
-            a.plot(rej[0] - t0, rej[1] if i == 0 else rej[2], "rx", ms=4, label="rejected")
-        a.axhline(g, color="r", ls="--", lw=0.8, label="goal")
+    ax.set_title("path")
+    fig.suptitle("\n".join(titles[:6] + ([f"… and {len(titles) - 6} more missions"] if len(titles) > 6 else [])),
+                 fontsize=10)
+
+    def rel(t: np.ndarray) -> np.ndarray:
+        return t - t0
+
+    filt_all, raw_all, rej_all = _joined(paths), _joined(raws), _joined(rejs)
+    # heading unwrapped per mission around its own goal, then joined
+    th_parts = []
+    for filt, g in zip(paths, goals):
+        e = np.unwrap([wrap(a - g.theta) for a in filt[3]]) if len(filt[3]) else np.zeros(0)
+        if len(e):  # anchored so the curve ends next to the goal value
+            e -= 2 * math.pi * round(e[-1] / (2 * math.pi))
+        th_parts.append((np.degrees(g.theta + e),))
+    th_deg = _joined(th_parts)[0]
+    rej_th = _joined([(np.degrees(r[3]),) for r in rejs])[0] if rejs else np.zeros(0)
+    raw_th = _joined([(np.degrees(r[3]),) for r in raws])[0] if raws else np.zeros(0)
+    goal_steps = [(g.x, g.y, g.theta_deg) for g in goals]
+    panels = ((filt_all[1], raw_all[1], rej_all[1], 0, "x [m]"), (filt_all[2], raw_all[2], rej_all[2], 1, "y [m]"),
+              (th_deg, None, rej_th, 2, "θ [deg]"))
+    shared = None
+    for i, (vals, rawvals, rejvals, gi, lab) in enumerate(panels):
+        a = fig.add_subplot(gs[i, 1], sharex=shared)
+        shared = shared or a
+        if rawvals is not None and len(raw_all[0]):
+            a.plot(rel(raw_all[0]), rawvals, color="0.7", lw=0.8, label="raw")
+        elif gi == 2 and len(raw_all[0]):
+            a.plot(rel(raw_all[0]), _wrap_like(raw_th, th_deg, raw_all[0], filt_all[0]), color="0.7", lw=0.8,
+                   label="raw")
+        a.plot(rel(filt_all[0]), vals, "b-", lw=1.2, label="filtered")
+        if len(rej_all[0]):
+            # a rejected heading spike shows here even when its position was plausible
+            ry = rejvals if gi < 2 else _wrap_like(rejvals, th_deg, rej_all[0], filt_all[0])
+            a.plot(rel(rej_all[0]), ry, "rx", ms=4, label="rejected")
+        _goal_steps(a, paths, goal_steps, gi, rel)
         a.set_ylabel(lab)
         a.grid(alpha=0.3)
         if i == 0:
             a.legend(fontsize=7, loc="upper right")
-    cmds = log.stream("cmd", robot)
-    tc = np.array([m[1] for m in cmds], dtype=float) / 1e9 - t0
+    cmds = [m for cm in cmd_parts for m in cm]
+    breaks = [len(cm) for cm in cmd_parts]
+
+    def cmd_series(key: str) -> tuple[np.ndarray, np.ndarray]:
+        parts, n = [], 0
+        for b in breaks:
+            seg = cmds[n:n + b]
+            n += b
+            parts.append((np.array([m[1] for m in seg], dtype=float) / 1e9,
+                          np.array([m[2].get(key, np.nan) for m in seg], dtype=float)))
+        t, v = _joined(parts)[:2] if parts else (np.zeros(0), np.zeros(0))
+        return rel(t), v
+
     for i, (k, lab) in enumerate((("v", "v [m/s]"), ("omega", "ω [rad/s]"))):
-        a = fig.add_subplot(gs[3 + i, 1])
-        a.plot(tc, [m[2][k] for m in cmds], "k-", lw=1.0, label=k)
-        a.plot(tc, [m[2][k + "_raw"] for m in cmds], color="tab:orange", lw=0.8, ls=":", label=k + " before limits")
+        a = fig.add_subplot(gs[3 + i, 1], sharex=shared)
+        tc, after = cmd_series(k)
+        _, before = cmd_series(k + "_raw")
+        a.plot(tc, before, color="tab:orange", lw=0.8, ls=":", label=f"{k} before limits (controller)")
+        a.plot(tc, after, "k-", lw=1.0, label=f"{k} after limits (sent)")
         a.set_ylabel(lab)
         a.grid(alpha=0.3)
-        if i == 1:
-            a.set_xlabel("t [s]")
+        a.legend(fontsize=7, loc="upper right")
+    if hybrid:
+        a = fig.add_subplot(gs[5, 1], sharex=shared)
+        tc, sig = cmd_series("sigma")
+        a.step(tc, sig, "m-", where="post", lw=1.0, label="σ (−1: reversing)")
+        a.set_ylim(-1.5, 1.5)
+        a.set_yticks([-1, 1])
+        a.set_ylabel("σ")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper right")
+    for a in fig.axes[1:]:
+        for st in starts[1:]:
+            if st is not None:
+                a.axvline(st - t0, color="0.4", ls="--", lw=0.6)
+    fig.axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
+
+
+def _wrap_like(deg: np.ndarray, ref_deg: np.ndarray, t: np.ndarray, t_ref: np.ndarray) -> np.ndarray:
+    """Headings (deg) shifted by whole turns to lie nearest the (unwrapped) filtered curve."""
+    if not len(deg) or not len(ref_deg):
+        return deg
+    ok = np.isfinite(ref_deg) & np.isfinite(t_ref)
+    if not ok.any():
+        return deg
+    near = np.interp(np.nan_to_num(t), t_ref[ok], ref_deg[ok])
+    return deg - 360.0 * np.round((deg - near) / 360.0)
+
+
+def _goal_steps(a, paths, goal_steps, gi: int, rel) -> None:  # noqa: ANN001
+    """Each mission's goal value over that mission's time only."""
+    for k, (filt, g) in enumerate(zip(paths, goal_steps)):
+        if len(filt[0]):
+            a.plot(rel(np.array([filt[0][0], filt[0][-1]])), [g[gi]] * 2, color="r", ls="--", lw=0.8,
+                   label="goal" if k == 0 else None)

@@ -47,7 +47,8 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
 
 
 def attach_telemetry(loop: ControlLoop, cfg: Config) -> None:
-    """Open the Zenoh session, publish every stage, and (by default) record our own key space."""
+    """Open the Zenoh session, publish every stage, record our own key space (by default) and
+    serve it live to Foxglove (with ``telemetry.foxglove``)."""
     s = cfg.telemetry
     if not s.enabled:
         return
@@ -57,20 +58,53 @@ def attach_telemetry(loop: ControlLoop, cfg: Config) -> None:
         raise ConfigError("telemetry.listen", f"{e}. Is another robotd or zenohd using it? Set telemetry.listen "
                                               "(e.g. [tcp/127.0.0.1:7448]) or telemetry.enabled: false") from None
     bus = Bus(session, cfg.robot_id)
-    rec = None
-    if s.record:
-        name = f"{cfg.robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
-        rec = Recorder(session, f"{PREFIX}/{cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
-                       metadata=log_metadata(cfg)).start()
-        loop.counters_extra = lambda: {"recorder_dropped": rec.dropped}
-    loop.tel = StageTelemetry(bus.publish, cfg.world, cfg.goal, time.time() - loop.clock.now())
-    loop.telemetry_parts = (session, bus, rec)
+    rec = fox = None
+    try:
+        if s.record:
+            name = f"{cfg.robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
+            rec = Recorder(session, f"{PREFIX}/{cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
+                           metadata=log_metadata(cfg)).start()
+            loop.counters_extra = rec.counters
+        fox = start_foxglove(session, s, cfg.robot_id)
+    except BaseException:
+        if rec is not None:
+            rec.stop()
+        session.close()
+        raise
+    attach_stage_telemetry(loop, cfg, bus.publish, 1)
+    loop.telemetry_parts = (session, bus, rec, fox)
+
+
+def start_foxglove(session, s, robot_id: str):  # noqa: ANN001, ANN201 — zenoh.Session, BusSettings
+    """The live Foxglove server on ``s.foxglove`` (None when off); prints where to connect."""
+    if not s.foxglove:
+        return None
+    import sys
+
+    from robotd.telemetry.foxglove import FoxgloveBridge, robot_topics
+
+    fox = FoxgloveBridge(session, s.foxglove, robot_topics(robot_id))
+    print(f"foxglove: {fox.url} (open it in Foxglove: Open connection → Foxglove WebSocket)", file=sys.stderr)
+    return fox
+
+
+def attach_stage_telemetry(loop: ControlLoop, cfg: Config, emit, mission: int, kind: str = "run") -> None:  # noqa: ANN001
+    """The loop's stage telemetry onto ``emit``, announcing this mission's config and goal."""
+    loop.tel = StageTelemetry(emit, cfg.world, cfg.goal, time.time() - loop.clock.now(),
+                              announce=mission_announcement(cfg, mission, kind))
+
+
+def mission_announcement(cfg: Config, mission: int, kind: str = "run") -> dict:
+    """The ``config`` message (robotd.MissionConfig) without its time."""
+    return {"robot": cfg.robot_id, "mission": mission, "kind": kind,
+            "goal": [cfg.goal.x, cfg.goal.y, cfg.goal.theta], "rate_hz": cfg.loop.rate_hz,
+            "config": yaml.safe_dump(cfg.raw, sort_keys=False), "path": str(cfg.path)}
 
 
 def log_metadata(cfg: Config, kind: str = "run") -> dict[str, dict[str, str]]:
     """What a log needs to be replayed without its config file: the config, the goal actually
     used (after --goal), and whether limits applied (a daemon run) or not (`robotd sim`)."""
-    return {"robotd.config": {"yaml": yaml.safe_dump(cfg.raw, sort_keys=False), "path": cfg.path},
+    return {"robotd.config": {"yaml": yaml.safe_dump(cfg.raw, sort_keys=False), "path": str(cfg.path)},
             "robotd.run": {"robot_id": cfg.robot_id, "kind": kind,
                            "goal": json.dumps([cfg.goal.x, cfg.goal.y, cfg.goal.theta]),
                            "rate_hz": repr(cfg.loop.rate_hz)}}
@@ -80,7 +114,10 @@ def detach_telemetry(loop: ControlLoop) -> str | None:
     parts = getattr(loop, "telemetry_parts", None)
     if not parts:
         return None
-    session, bus, rec = parts
+    session, bus, rec, fox = parts
+    loop.telemetry_parts = None
+    if fox is not None:
+        fox.stop()
     if rec is not None:
         rec.stop()
     bus.close()

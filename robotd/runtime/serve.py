@@ -28,7 +28,6 @@ from robotd.control.world import Pose
 from robotd.runtime import assemble as runtime
 from robotd.telemetry.bus import PREFIX, Bus, open_session
 from robotd.telemetry.recorder import Recorder
-from robotd.telemetry.stages import StageTelemetry
 
 
 class Server:
@@ -96,7 +95,7 @@ class Server:
             cfg = replace(cfg, start=Pose(*r.pose()))
         loop = runtime.build(cfg, self.speed, shared=self.shared)
         if self.bus is not None:
-            loop.tel = StageTelemetry(self.bus.publish, cfg.world, cfg.goal, time.time() - loop.clock.now())
+            runtime.attach_stage_telemetry(loop, cfg, self.bus.publish, self.missions + 1)
         self.current, self.goal = loop, cfg.goal
         self.missions += 1
         self.loop_task = asyncio.ensure_future(self._run(loop))

@@ -31,6 +31,7 @@ class BusSettings:
     record: bool = True
     log_dir: str = "logs"
     queue_size: int = 10000
+    foxglove: str | None = None  # HOST:PORT of the live Foxglove WebSocket server (robotd/telemetry/foxglove.py)
 
 
 def zenoh_config(s: BusSettings) -> zenoh.Config:

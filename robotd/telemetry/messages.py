@@ -33,9 +33,13 @@ def _loop(points, color: dict, thickness: float) -> dict:
             "color": color, "colors": [], "indices": []}
 
 
+# Foxglove's official SceneEntity schema requires every primitive array, empty or not.
+PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
+
+
 def _entity(eid: str, t_wall: float, **prims) -> dict:
     return {"timestamp": stamp(t_wall), "frame_id": FRAME, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": False, "metadata": [], **prims}
+            "frame_locked": False, "metadata": [], **{k: prims.get(k, []) for k in PRIMITIVES}}
 
 
 def scene_update(world: World, goal: Pose, t_wall: float) -> dict:

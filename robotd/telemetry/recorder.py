@@ -3,12 +3,19 @@ log time = receive time, publish time = the sender's wall clock.
 
 The writer runs on its own thread behind a bounded queue: the control loop never
 waits for it; what does not fit is dropped and counted. Chunks are closed every
-``flush_s`` (0.5 s), so a SIGKILL loses at most that much; a clean stop writes the
-summary and index so seeking readers open the file.
+``flush_s`` (0.4 s; with the 50 ms batching, a SIGKILL loses at most 0.5 s); a clean stop writes the
+summary and index so seeking readers open the file (after a crash, ``robotd log recover``
+rebuilds them: robotd/telemetry/recover.py).
+
+Only messages that match their stream's schema are written; the others (a forged or
+broken publisher on the bus) are skipped and counted per key. A ``config`` message —
+each mission's config and goal — is also stored as an MCAP metadata record
+``robotd.mission``, once per mission, so a log from any recorder replays and plots alone.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import queue
 import threading
@@ -18,7 +25,9 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 from robotd.telemetry.bus import PREFIX, read_wall_attachment
-from robotd.telemetry.schemas import schema_for
+from robotd.telemetry.schemas import schema_for, valid
+
+MISSION_METADATA = "robotd.mission"
 
 
 def stream_of(topic: str) -> str:
@@ -40,8 +49,35 @@ class McapLog:
         self._channels: dict[str, int] = {}
         self._seq = 0
         self.messages = 0
+        self.invalid: dict[str, int] = {}  # key → messages skipped as not matching the stream's schema
+        self._announced: set[tuple[str, str]] = set()
         for name, data in (metadata or {}).items():
             self.w.add_metadata(name, data)
+
+    def record(self, topic: str, data: bytes, log_ns: int, publish_ns: int | None = None) -> bool:
+        """Validate and write one message from the bus; False (and counted) when it is skipped."""
+        stream = stream_of(topic)
+        try:
+            msg = json.loads(data)
+        except ValueError:
+            msg = None
+        if msg is None or not valid(stream, msg):
+            self.invalid[topic] = self.invalid.get(topic, 0) + 1
+            return False
+        self.write(topic, data, log_ns, publish_ns)
+        if stream == "config":
+            self._announce(topic, msg, publish_ns or log_ns)
+        return True
+
+    def _announce(self, topic: str, msg: dict, publish_ns: int) -> None:
+        digest = hashlib.sha1(json.dumps([msg["mission"], msg["goal"], msg["config"]]).encode()).hexdigest()
+        if (topic, digest) in self._announced:
+            return
+        self._announced.add((topic, digest))
+        self.w.add_metadata(MISSION_METADATA, {
+            "robot": msg["robot"], "mission": str(msg["mission"]), "kind": msg["kind"],
+            "goal": json.dumps(msg["goal"]), "rate_hz": repr(msg["rate_hz"]), "yaml": msg["config"],
+            "path": msg.get("path", ""), "publish_ns": str(publish_ns)})
 
     def write(self, topic: str, data: bytes, log_ns: int, publish_ns: int | None = None) -> None:
         ch = self._channels.get(topic)
@@ -58,6 +94,7 @@ class McapLog:
 
     def flush(self) -> None:
         self.w.flush()
+        self._fh.flush()  # out of Python's buffer: a SIGKILL loses only what came after
 
     def close(self) -> None:
         self.w.finish()
@@ -68,7 +105,7 @@ class Recorder:
     """Subscribes to a key expression on a Zenoh session and writes everything to MCAP."""
 
     def __init__(self, session, keyexpr: str, path: str | Path, queue_size: int = 10000,  # noqa: ANN001
-                 metadata: dict[str, dict[str, str]] | None = None, flush_s: float = 0.5):
+                 metadata: dict[str, dict[str, str]] | None = None, flush_s: float = 0.4):
         self.session, self.keyexpr = session, keyexpr
         self.log = McapLog(path, metadata)
         self.path = self.log.path
@@ -108,12 +145,23 @@ class Recorder:
                     item = self.q.get_nowait()
                 except queue.Empty:
                     break
-                self.log.write(*item)
+                self.log.record(*item)
                 dirty = True
             if dirty and time.monotonic() - last_flush >= self.flush_s:
                 self.log.flush()
                 last_flush, dirty = time.monotonic(), False
         self.log.close()
+
+    @property
+    def invalid(self) -> dict[str, int]:
+        return self.log.invalid
+
+    def log_invalid_text(self) -> str:
+        return ", ".join(f"{n} from {t}" for t, n in sorted(self.log.invalid.items()))
+
+    def counters(self) -> dict:
+        """For the diagnostics stream."""
+        return {"recorder_dropped": self.dropped, "recorder_invalid": sum(self.log.invalid.values())}
 
     def stop(self) -> None:
         if self._sub is not None:

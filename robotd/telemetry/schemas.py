@@ -1,8 +1,10 @@
 """The one encoding: JSON, with a JSON Schema per stream stored in every MCAP file.
 
-Pose and scene use the *names and field layout* of Foxglove's well-known schemas
-(``foxglove.PoseInFrame``, ``foxglove.SceneUpdate``) so a log opens in Foxglove with no
-configuration; the schema documents below are written here and cover the fields we send.
+Pose and scene use Foxglove's well-known schemas (``foxglove.PoseInFrame``,
+``foxglove.SceneUpdate``) so a log opens in Foxglove with no configuration. The documents
+below are written here; for the ``foxglove.*`` types they list every field of Foxglove's
+official definition and require all of them, as Foxglove's JSON schemas do
+(tests/test_foxglove_schemas.py checks that against the descriptors foxglove-sdk ships).
 Streams (key ``robotd/<robot_id>/<stream>``):
 
 ========================  ======================  =====================================
@@ -19,12 +21,17 @@ mission                   robotd.Mission          on every state change
 loop                      robotd.LoopStats        1 Hz
 diagnostics               robotd.Diagnostics      events and 1 Hz counters
 status                    robotd.Status           1 Hz from `robotd serve` (idle or not)
+config                    robotd.MissionConfig    as each mission starts, then 1 Hz: config
+                                                  (YAML) and goal; recorders store it as metadata
 ========================  ======================  =====================================
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
+
+import fastjsonschema
 
 NUM = {"type": "number"}
 INT = {"type": "integer"}
@@ -38,35 +45,55 @@ def obj(title: str, props: dict[str, Any], required: list[str] | None = None) ->
     return d
 
 
+def fox(title: str, props: dict[str, Any]) -> dict:
+    """A Foxglove well-known type: as in Foxglove's official JSON schemas, every field is required."""
+    return obj(title, props, list(props))
+
+
+def arr(items: dict) -> dict:
+    return {"type": "array", "items": items}
+
+
+BOOL = {"type": "boolean"}
 TIME = obj("time", {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0,
                                                                        "maximum": 999999999}}, ["sec", "nsec"])
-DURATION = obj("duration", {"sec": INT, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}})
-VECTOR3 = obj("foxglove.Vector3", {"x": NUM, "y": NUM, "z": NUM}, ["x", "y", "z"])
-QUATERNION = obj("foxglove.Quaternion", {"x": NUM, "y": NUM, "z": NUM, "w": NUM}, ["x", "y", "z", "w"])
-POSE = obj("foxglove.Pose", {"position": VECTOR3, "orientation": QUATERNION}, ["position", "orientation"])
-COLOR = obj("foxglove.Color", {"r": NUM, "g": NUM, "b": NUM, "a": NUM}, ["r", "g", "b", "a"])
-POINT3 = obj("foxglove.Point3", {"x": NUM, "y": NUM, "z": NUM}, ["x", "y", "z"])
-LINE = obj("foxglove.LinePrimitive", {
+DURATION = obj("duration", {"sec": INT, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+               ["sec", "nsec"])
+VECTOR3 = fox("foxglove.Vector3", {"x": NUM, "y": NUM, "z": NUM})
+QUATERNION = fox("foxglove.Quaternion", {"x": NUM, "y": NUM, "z": NUM, "w": NUM})
+POSE = fox("foxglove.Pose", {"position": VECTOR3, "orientation": QUATERNION})
+COLOR = fox("foxglove.Color", {"r": NUM, "g": NUM, "b": NUM, "a": NUM})
+POINT3 = fox("foxglove.Point3", {"x": NUM, "y": NUM, "z": NUM})
+LINE = fox("foxglove.LinePrimitive", {
     "type": {"enum": [0, 1, 2], "description": "0 line strip, 1 line loop, 2 line list"},
-    "pose": POSE, "thickness": NUM, "scale_invariant": {"type": "boolean"},
-    "points": {"type": "array", "items": POINT3}, "color": COLOR,
-    "colors": {"type": "array", "items": COLOR}, "indices": {"type": "array", "items": INT},
-}, ["type", "pose", "thickness", "scale_invariant", "points", "color", "colors", "indices"])
-ARROW = obj("foxglove.ArrowPrimitive", {"pose": POSE, "shaft_length": NUM, "shaft_diameter": NUM,
+    "pose": POSE, "thickness": NUM, "scale_invariant": BOOL, "points": arr(POINT3), "color": COLOR,
+    "colors": arr(COLOR), "indices": arr({"type": "integer", "minimum": 0}),
+})
+ARROW = fox("foxglove.ArrowPrimitive", {"pose": POSE, "shaft_length": NUM, "shaft_diameter": NUM,
                                         "head_length": NUM, "head_diameter": NUM, "color": COLOR})
-ENTITY = obj("foxglove.SceneEntity", {
-    "timestamp": TIME, "frame_id": STR, "id": STR, "lifetime": DURATION, "frame_locked": {"type": "boolean"},
-    "metadata": {"type": "array", "items": obj("foxglove.KeyValuePair", {"key": STR, "value": STR})},
-    "arrows": {"type": "array", "items": ARROW}, "lines": {"type": "array", "items": LINE},
-}, ["timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata"])
-SCENE_UPDATE = obj("foxglove.SceneUpdate", {
-    "deletions": {"type": "array", "items": obj("foxglove.SceneEntityDeletion", {"timestamp": TIME,
-                                                                                 "type": {"enum": [0, 1]},
-                                                                                 "id": STR})},
-    "entities": {"type": "array", "items": ENTITY},
-}, ["deletions", "entities"])
-POSE_IN_FRAME = obj("foxglove.PoseInFrame", {"timestamp": TIME, "frame_id": STR, "pose": POSE},
-                    ["timestamp", "frame_id", "pose"])
+CUBE = fox("foxglove.CubePrimitive", {"pose": POSE, "size": VECTOR3, "color": COLOR})
+SPHERE = fox("foxglove.SpherePrimitive", {"pose": POSE, "size": VECTOR3, "color": COLOR})
+CYLINDER = fox("foxglove.CylinderPrimitive", {"pose": POSE, "size": VECTOR3, "bottom_scale": NUM, "top_scale": NUM,
+                                              "color": COLOR})
+TRIANGLES = fox("foxglove.TriangleListPrimitive", {"pose": POSE, "points": arr(POINT3), "color": COLOR,
+                                                   "colors": arr(COLOR),
+                                                   "indices": arr({"type": "integer", "minimum": 0})})
+TEXT = fox("foxglove.TextPrimitive", {"pose": POSE, "billboard": BOOL, "font_size": NUM, "scale_invariant": BOOL,
+                                      "color": COLOR, "text": STR})
+MODEL = fox("foxglove.ModelPrimitive", {"pose": POSE, "scale": VECTOR3, "color": COLOR, "override_color": BOOL,
+                                        "url": STR, "media_type": STR,
+                                        "data": {"type": "string", "contentEncoding": "base64"}})
+ENTITY = fox("foxglove.SceneEntity", {
+    "timestamp": TIME, "frame_id": STR, "id": STR, "lifetime": DURATION, "frame_locked": BOOL,
+    "metadata": arr(fox("foxglove.KeyValuePair", {"key": STR, "value": STR})),
+    "arrows": arr(ARROW), "cubes": arr(CUBE), "spheres": arr(SPHERE), "cylinders": arr(CYLINDER),
+    "lines": arr(LINE), "triangles": arr(TRIANGLES), "texts": arr(TEXT), "models": arr(MODEL),
+})
+SCENE_UPDATE = fox("foxglove.SceneUpdate", {
+    "deletions": arr(fox("foxglove.SceneEntityDeletion", {"timestamp": TIME, "type": {"enum": [0, 1]}, "id": STR})),
+    "entities": arr(ENTITY),
+})
+POSE_IN_FRAME = fox("foxglove.PoseInFrame", {"timestamp": TIME, "frame_id": STR, "pose": POSE})
 
 POSE2 = obj("robotd.Pose2D", {"t": NUM, "x": NUM, "y": NUM, "theta": NUM}, ["t", "x", "y", "theta"])
 TICK = obj("robotd.Tick", {"t": {**NUM, "description": "mission time, s (daemon clock)"},
@@ -77,14 +104,21 @@ COMMAND = obj("robotd.Command", {
     "t": NUM, "k": INT, "pose": POSE2,
     "phi": NUM, "s_d": NUM, "F": {"type": "array", "items": NUM}, "theta_d": NUM, "sigma": INT,
     "v_raw": NUM, "omega_raw": NUM, "v": NUM, "omega": NUM,
-    "prev": {"type": "array", "items": NUM, "description": "the command before, as the limits saw it"},
+    "prev": {"type": "array", "items": NUM, "minItems": 2, "maxItems": 2,
+             "description": "the command before, as the limits saw it"},
 }, ["t", "k", "pose", "v_raw", "omega_raw", "v", "omega", "prev"])
 MISSION = obj("robotd.Mission", {"t": NUM, "state": STR, "reason": STR, "detail": STR,
-                                 "goal": {"type": "array", "items": NUM}}, ["t", "state"])
+                                 "goal": {"type": "array", "items": NUM, "minItems": 3, "maxItems": 3,
+                                          "description": "x, y (m), θ (deg)"}}, ["t", "state"])
 LOOP_STATS = obj("robotd.LoopStats", {"t": NUM, "rate_hz": NUM, "ticks": INT, "lateness_p50_ms": NUM,
                                       "lateness_p99_ms": NUM, "lateness_max_ms": NUM, "overruns": INT})
 STATUS = obj("robotd.Status", {"robot": STR, "state": STR, "goal": {"type": ["array", "null"]}, "missions": INT,
                                "refusals": INT, "last": {"type": ["object", "null"]}}, ["robot", "state"])
+MISSION_CONFIG = obj("robotd.MissionConfig", {
+    "t": NUM, "robot": STR, "mission": {"type": "integer", "minimum": 1}, "kind": {"enum": ["run", "sim"]},
+    "goal": {"type": "array", "items": NUM, "minItems": 3, "maxItems": 3, "description": "x, y (m), θ (rad)"},
+    "rate_hz": NUM, "config": {"type": "string", "description": "the config, YAML"}, "path": STR,
+}, ["t", "robot", "mission", "kind", "goal", "rate_hz", "config"])
 DIAGNOSTICS = obj("robotd.Diagnostics", {"t": NUM, "event": STR, "counters": {"type": "object"}}, ["t"])
 
 STREAMS: dict[str, dict] = {
@@ -98,9 +132,25 @@ STREAMS: dict[str, dict] = {
     "loop": LOOP_STATS,
     "diagnostics": DIAGNOSTICS,
     "status": STATUS,
+    "config": MISSION_CONFIG,
 }
 
 
 def schema_for(stream: str) -> dict:
     """The schema of a stream; unknown streams (a third party's) get an open object schema."""
     return STREAMS.get(stream, obj(f"robotd.{stream.replace('/', '_')}", {}))
+
+
+_validators: dict[str, Callable[[Any], Any]] = {}
+
+
+def valid(stream: str, msg: Any) -> bool:
+    """Whether a decoded message matches its stream's schema (compiled once per stream)."""
+    v = _validators.get(stream)
+    if v is None:
+        v = _validators[stream] = fastjsonschema.compile(schema_for(stream))
+    try:
+        v(msg)
+    except fastjsonschema.JsonSchemaException:
+        return False
+    return True

@@ -20,8 +20,13 @@ Emit = Callable[[str, dict, float], None]
 
 
 class StageTelemetry:
-    def __init__(self, emit: Emit, world: World, goal: Pose, wall0: float):
+    """``announce`` is the mission's ``config`` message (robotd.MissionConfig): sent as the mission
+    starts and with every periodic batch, so any recorder on the bus — embedded, standalone or a
+    router's — can store the config and goal of each mission as MCAP metadata."""
+
+    def __init__(self, emit: Emit, world: World, goal: Pose, wall0: float, announce: dict | None = None):
         self.emit, self.world, self.goal, self.wall0 = emit, world, goal, wall0
+        self.announce = announce
         self.next_periodic = 0.0
 
     def wall(self, t: float) -> float:
@@ -51,6 +56,8 @@ class StageTelemetry:
         self.emit("cmd", msg, self.wall(now))
 
     def mission(self, now: float, t: float, state: str, reason: str = "", detail: str = "") -> None:
+        if state == "running" and self.announce is not None:
+            self.emit("config", {**self.announce, "t": now}, self.wall(now))
         self.emit("mission", {"t": t, "state": state, "reason": reason, "detail": detail,
                               "goal": [self.goal.x, self.goal.y, math.degrees(self.goal.theta)]}, self.wall(now))
 
@@ -63,6 +70,8 @@ class StageTelemetry:
             return
         self.next_periodic = now + 1.0
         w = self.wall(now)
+        if self.announce is not None and now > 0:
+            self.emit("config", {**self.announce, "t": now}, w)
         self.emit("scene", messages.scene_update(self.world, self.goal, w), w)
         if loop_stats is not None:
             ls = loop_stats()

@@ -1,0 +1,131 @@
+"""Live view: a Foxglove WebSocket server (foxglove-sdk) fed from the Zenoh key space.
+
+Every stream of a robot is advertised as a Foxglove channel with its JSON Schema
+(``robotd/telemetry/schemas.py``, the same document the MCAP recorder stores). The
+bridge takes the bytes exactly as they went over Zenoh — the stage telemetry is the
+only publisher — and it subscribes to a key on Zenoh only while some Foxglove client
+is subscribed to that channel: with no client connected it costs the control loop
+nothing, not even a callback.
+
+The Foxglove WebSocket protocol has no authentication, so the server listens on
+loopback only; watch a robot from another machine through an SSH tunnel.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+import threading
+import time
+from collections.abc import Iterable
+
+from robotd.config.schema import ConfigError
+from robotd.telemetry.bus import key, read_wall_attachment
+from robotd.telemetry.recorder import stream_of
+from robotd.telemetry.schemas import STREAMS, schema_for
+
+DEFAULT_LISTEN = "127.0.0.1:8765"  # Foxglove's usual port
+TUNNEL_HINT = "tunnel it instead: ssh -L 8765:127.0.0.1:8765 <robot>"
+
+
+def parse_listen(text: str, field: str) -> tuple[str, int]:
+    """``HOST:PORT`` (``[::1]:PORT`` for IPv6) on a loopback address; port 0 lets the OS pick."""
+    host, sep, port_s = str(text).rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host:
+        raise ConfigError(field, f"expected HOST:PORT (e.g. {DEFAULT_LISTEN}), got {text!r}")
+    try:
+        port = int(port_s)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise ConfigError(field, f"expected a port 0–65535 after the colon, got {port_s!r}")
+    try:
+        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = False
+    if not loopback:
+        raise ConfigError(field, f"{host} is not a loopback address; the Foxglove WebSocket protocol has no "
+                                 f"authentication, so robotd serves it on 127.0.0.1 or ::1 only ({TUNNEL_HINT})")
+    return ("127.0.0.1" if host == "localhost" else host), port
+
+
+def robot_topics(robot_id: str) -> list[str]:
+    return [key(robot_id, s) for s in STREAMS]
+
+
+class FoxgloveBridge:
+    """A Foxglove WebSocket server relaying ``topics`` from a Zenoh session on demand."""
+
+    def __init__(self, session, listen: str, topics: Iterable[str], name: str = "robotd"):  # noqa: ANN001
+        import foxglove  # imported here: only a daemon asked for a live view pays for it
+
+        host, port = parse_listen(listen, "telemetry.foxglove.listen")
+        self.session = session
+        self._ctx = foxglove.Context()
+        self._lock = threading.Lock()
+        self._channels: dict[str, object] = {}
+        self._subs: dict[str, object] = {}  # topic → Zenoh subscriber, while a client watches it
+        self._watchers: dict[str, set[int]] = {}
+        self.relayed = 0
+        for topic in topics:
+            self.add_topic(topic)
+        try:
+            self.server = foxglove.start_server(name=name, host=host, port=port, context=self._ctx,
+                                                server_listener=self)
+        except Exception as e:  # noqa: BLE001 — the SDK reports a busy port as a generic RuntimeError
+            raise ConfigError("telemetry.foxglove.listen", f"cannot listen on {host}:{port}: {e}; pick another "
+                                                           "port (--foxglove=127.0.0.1:8766)") from None
+        self.url = f"ws://{'[' + host + ']' if ':' in host else host}:{self.server.port}"
+
+    @property
+    def port(self) -> int:
+        return self.server.port
+
+    def add_topic(self, topic: str) -> None:
+        import foxglove
+
+        with self._lock:
+            if topic in self._channels:
+                return
+            schema = schema_for(stream_of(topic))
+            self._channels[topic] = foxglove.Channel(
+                topic, message_encoding="json", context=self._ctx,
+                schema=foxglove.Schema(name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()))
+
+    # --- foxglove.websocket.ServerListener (called on the SDK's threads) -------------
+    def on_subscribe(self, client, channel) -> None:  # noqa: ANN001
+        topic = channel.topic
+        with self._lock:
+            ch = self._channels.get(topic)
+            if ch is None:
+                return
+            watchers = self._watchers.setdefault(topic, set())
+            watchers.add(client.id)
+            if topic not in self._subs:
+                self._subs[topic] = self.session.declare_subscriber(topic, self._relay_to(ch))
+
+    def on_unsubscribe(self, client, channel) -> None:  # noqa: ANN001
+        topic = channel.topic
+        with self._lock:
+            watchers = self._watchers.get(topic, set())
+            watchers.discard(client.id)
+            if not watchers and topic in self._subs:
+                self._subs.pop(topic).undeclare()
+
+    def _relay_to(self, ch):  # noqa: ANN001, ANN202
+        def relay(sample) -> None:  # noqa: ANN001 — Zenoh's callback thread
+            # the sender's clock as log time, as in the MCAP log: plots line up with the recording
+            ns = read_wall_attachment(sample.attachment) or time.time_ns()
+            ch.log(sample.payload.to_bytes(), log_time=ns)
+            self.relayed += 1
+        return relay
+
+    def stop(self) -> None:
+        with self._lock:
+            for sub in self._subs.values():
+                sub.undeclare()
+            self._subs.clear()
+        self.server.stop()
+        for ch in self._channels.values():
+            ch.close()
