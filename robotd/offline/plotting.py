@@ -188,14 +188,11 @@ def log_figure(log, cfg=None, robot: str | None = None, spans=None, configs=None
     if configs is None:
         configs = [cfg] * len(spans)
     base = configs[0]
-    t_origin = None
     paths, raws, rejs, cmd_parts, goals, titles, starts = [], [], [], [], [], [], []
     for sp, c in zip(spans, configs):
         raw, filt, rej = (_pose_series(log, s, robot, sp) for s in ("pose/raw", "pose/filtered", "pose/rejected"))
         if not len(filt[0]):
             filt = raw  # no outlier gate in that run
-        if t_origin is None and len(filt[0]):
-            t_origin = filt[0][0]
         cmds = log.stream("cmd", robot, sp)
         paths.append(filt)
         raws.append(raw)
@@ -205,7 +202,21 @@ def log_figure(log, cfg=None, robot: str | None = None, spans=None, configs=None
         last = (filt[1][-1], filt[2][-1], filt[3][-1]) if len(filt[0]) else None
         titles.append(outcome_line(sp, last, c.goal))
         starts.append(filt[0][0] if len(filt[0]) else None)
-    t0 = t_origin or 0.0
+    # Each mission on its own stretch of the time axis, from its first pose, a short gap between:
+    # under --speed publish times of one mission may overlap the next one's.
+    shifts, end = [], 0.0
+    for filt, cmds in zip(paths, cmd_parts):
+        first = filt[0][0] if len(filt[0]) else (cmds[0][1] / 1e9 if cmds else 0.0)
+        last = max([filt[0][-1]] if len(filt[0]) else [first])
+        shift = (end + (0.5 if shifts else 0.0)) - first
+        shifts.append(shift)
+        end = last + shift
+    for k, sh in enumerate(shifts):
+        paths[k] = (paths[k][0] + sh, *paths[k][1:])
+        raws[k] = (raws[k][0] + sh, *raws[k][1:])
+        rejs[k] = (rejs[k][0] + sh, *rejs[k][1:])
+        starts[k] = starts[k] + sh if starts[k] is not None else None
+    t0 = 0.0
     hybrid = any(c.controller.hybrid for c in configs) or any(m[2].get("sigma", 1) < 0 for cm in cmd_parts
                                                                 for m in cm)
     rows = 6 if hybrid else 5
@@ -268,10 +279,10 @@ def log_figure(log, cfg=None, robot: str | None = None, spans=None, configs=None
 
     def cmd_series(key: str) -> tuple[np.ndarray, np.ndarray]:
         parts, n = [], 0
-        for b in breaks:
+        for b, sh in zip(breaks, shifts):
             seg = cmds[n:n + b]
             n += b
-            parts.append((np.array([m[1] for m in seg], dtype=float) / 1e9,
+            parts.append((np.array([m[1] for m in seg], dtype=float) / 1e9 + sh,
                           np.array([m[2].get(key, np.nan) for m in seg], dtype=float)))
         t, v = _joined(parts)[:2] if parts else (np.zeros(0), np.zeros(0))
         return rel(t), v

@@ -25,11 +25,14 @@ DONE_STATES = ("arrived", "aborted", "faulted")
 
 @dataclass
 class MissionSpan:
-    """One mission of one robot in a log: its messages are those published in (start_ns, end_ns]."""
+    """One mission of one robot in a log: its messages are those logged in (start_ns, end_ns].
+
+    Log time (the recorder's clock), not publish time: under ``--speed`` the sender's clock runs
+    faster than the wall, so one mission's publish times overlap the next one's."""
 
     robot: str
     index: int  # 1-based, in order of the log
-    start_ns: int  # sender's clock, exclusive
+    start_ns: int  # log time, exclusive
     end_ns: int | None  # inclusive; None: to the end of the log
     goal_deg: tuple[float, float, float] | None  # from the mission stream: x, y (m), θ (deg)
     state: str = "running"
@@ -39,8 +42,8 @@ class MissionSpan:
     config_yaml: str | None = None  # this mission's config (robotd.mission metadata), if recorded
     kind: str | None = None
 
-    def holds(self, publish_ns: int) -> bool:
-        return publish_ns > self.start_ns and (self.end_ns is None or publish_ns <= self.end_ns)
+    def holds(self, log_ns: int) -> bool:
+        return log_ns > self.start_ns and (self.end_ns is None or log_ns <= self.end_ns)
 
 
 @dataclass
@@ -60,7 +63,7 @@ class Log:
         out = []
         for topic, msgs in self.messages.items():
             if stream_of(topic) == name and (robot is None or topic.split("/")[1] == robot):
-                out.extend(m for m in msgs if mission is None or mission.holds(m[1]))
+                out.extend(m for m in msgs if mission is None or mission.holds(m[0]))
         return sorted(out, key=lambda m: m[0])
 
     @property
@@ -77,7 +80,7 @@ class Log:
         """The robot's missions: each runs from the previous one's final state (exclusive) to its
         own (inclusive); the last one to the end of the log. No mission messages: one mission."""
         spans: list[MissionSpan] = []
-        for _, pub, m in sorted(self.stream("mission", robot), key=lambda x: x[1]):
+        for logged, _, m in self.stream("mission", robot):
             cur = spans[-1] if spans else None
             if cur is None or (cur.end_ns is not None and m["state"] == "running"):
                 goal = tuple(m["goal"]) if "goal" in m else None
@@ -86,14 +89,14 @@ class Log:
             if m["state"] in DONE_STATES and cur.end_ns is None:
                 cur.state, cur.reason, cur.detail = m["state"], m.get("reason", ""), m.get("detail", "")
                 cur.duration_s = m["t"]
-                cur.end_ns = pub
+                cur.end_ns = logged
         if not spans:
             spans.append(MissionSpan(robot, 1, -1, None, None))
         spans[-1].end_ns = None  # what trails the last final state (poses, the last tick) is still its
         records = sorted((r for r in self.mission_records if r.get("robot") == robot),
-                         key=lambda r: int(r.get("publish_ns", "0")))
+                         key=lambda r: int(r.get("log_ns", "0")))
         for sp in spans:
-            before = [r for r in records if sp.end_ns is None or int(r.get("publish_ns", "0")) <= sp.end_ns]
+            before = [r for r in records if sp.end_ns is None or int(r.get("log_ns", "0")) <= sp.end_ns]
             if before:  # the newest announcement published by this mission's end
                 sp.config_yaml, sp.kind = before[-1].get("yaml"), before[-1].get("kind")
         return spans

@@ -66,10 +66,10 @@ class McapLog:
             return False
         self.write(topic, data, log_ns, publish_ns)
         if stream == "config":
-            self._announce(topic, msg, publish_ns or log_ns)
+            self._announce(topic, msg, log_ns, publish_ns or log_ns)
         return True
 
-    def _announce(self, topic: str, msg: dict, publish_ns: int) -> None:
+    def _announce(self, topic: str, msg: dict, log_ns: int, publish_ns: int) -> None:
         digest = hashlib.sha1(json.dumps([msg["mission"], msg["goal"], msg["config"]]).encode()).hexdigest()
         if (topic, digest) in self._announced:
             return
@@ -77,7 +77,7 @@ class McapLog:
         self.w.add_metadata(MISSION_METADATA, {
             "robot": msg["robot"], "mission": str(msg["mission"]), "kind": msg["kind"],
             "goal": json.dumps(msg["goal"]), "rate_hz": repr(msg["rate_hz"]), "yaml": msg["config"],
-            "path": msg.get("path", ""), "publish_ns": str(publish_ns)})
+            "path": msg.get("path", ""), "log_ns": str(log_ns), "publish_ns": str(publish_ns)})
 
     def write(self, topic: str, data: bytes, log_ns: int, publish_ns: int | None = None) -> None:
         ch = self._channels.get(topic)
