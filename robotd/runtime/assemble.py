@@ -92,6 +92,7 @@ def attach_stage_telemetry(loop: ControlLoop, cfg: Config, emit, mission: int, k
     """The loop's stage telemetry onto ``emit``, announcing this mission's config and goal."""
     loop.tel = StageTelemetry(emit, cfg.world, cfg.goal, time.time() - loop.clock.now(),
                               announce=mission_announcement(cfg, mission, kind))
+    loop.tel.stats = loop.stats  # the `loop` stream's percentiles per second, not re-sorted from the start
 
 
 def mission_announcement(cfg: Config, mission: int, kind: str = "run") -> dict:

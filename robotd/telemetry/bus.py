@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import msgspec
 import zenoh
 
 PREFIX = "robotd"
@@ -58,6 +59,11 @@ def open_session(s: BusSettings) -> zenoh.Session:
         raise BusError(f"cannot open the Zenoh session ({s.mode}, {where}): {str(e).split(' at ')[0]}") from None
 
 
+# One encoder for every message: msgspec's JSON encoder is ~6x faster than json.dumps and is
+# what keeps telemetry's share of the control tick small (bench/bench_telemetry.py).
+encode = msgspec.json.Encoder().encode
+
+
 def key(robot_id: str, stream: str) -> str:
     return f"{PREFIX}/{robot_id}/{stream}"
 
@@ -87,7 +93,7 @@ class Bus:
         pub = self._pubs.get(stream)
         if pub is None:
             pub = self._pubs[stream] = self.session.declare_publisher(key(self.robot_id, stream))
-        pub.put(json.dumps(msg, separators=(",", ":")), attachment=wall_attachment(t_wall or time.time()))
+        pub.put(encode(msg), attachment=wall_attachment(t_wall or time.time()))
         self.published += 1
 
     def close(self) -> None:

@@ -17,17 +17,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import queue
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
+import msgspec
 from mcap.writer import CompressionType, Writer
 
 from robotd.telemetry.bus import PREFIX, read_wall_attachment
 from robotd.telemetry.schemas import schema_for, valid
 
 MISSION_METADATA = "robotd.mission"
+_decode = msgspec.json.Decoder().decode  # ~3x json.loads: the recorder validates every message
 
 
 def stream_of(topic: str) -> str:
@@ -58,8 +60,8 @@ class McapLog:
         """Validate and write one message from the bus; False (and counted) when it is skipped."""
         stream = stream_of(topic)
         try:
-            msg = json.loads(data)
-        except ValueError:
+            msg = _decode(data)
+        except (msgspec.DecodeError, ValueError):
             msg = None
         if msg is None or not valid(stream, msg):
             self.invalid[topic] = self.invalid.get(topic, 0) + 1
@@ -110,7 +112,8 @@ class Recorder:
         self.log = McapLog(path, metadata)
         self.path = self.log.path
         self.flush_s = flush_s
-        self.q: queue.Queue = queue.Queue(queue_size)
+        self.queue_size = queue_size
+        self.q: deque = deque()
         self.dropped = 0
         self.received = 0
         self.batch_s = 0.05
@@ -119,13 +122,13 @@ class Recorder:
         self._sub = None
 
     def _on_sample(self, sample) -> None:  # noqa: ANN001 — zenoh callback thread
+        # Runs inside the publisher's put() for our own publications: as little as possible here
+        # (a GIL-atomic deque append, no lock); the recorder thread unpacks the sample.
         self.received += 1
-        item = (str(sample.key_expr), sample.payload.to_bytes(), time.time_ns(),
-                read_wall_attachment(sample.attachment))
-        try:
-            self.q.put_nowait(item)
-        except queue.Full:
+        if len(self.q) >= self.queue_size:
             self.dropped += 1
+        else:
+            self.q.append((sample, time.time_ns()))
 
     def start(self) -> Recorder:
         self._thread.start()
@@ -140,13 +143,17 @@ class Recorder:
         stopping = False
         while not stopping:
             stopping = self._stop.wait(self.batch_s)
-            while True:
-                try:
-                    item = self.q.get_nowait()
-                except queue.Empty:
-                    break
-                self.log.record(*item)
+            n = 0
+            while self.q:
+                sample, log_ns = self.q.popleft()
+                self.log.record(str(sample.key_expr), sample.payload.to_bytes(), log_ns,
+                                read_wall_attachment(sample.attachment))
                 dirty = True
+                n += 1
+                if n % 16 == 0:
+                    # hand the GIL back now and then: a control tick due meanwhile would otherwise
+                    # wait for the whole batch (up to the interpreter's 5 ms switch interval)
+                    time.sleep(0)
             if dirty and time.monotonic() - last_flush >= self.flush_s:
                 self.log.flush()
                 last_flush, dirty = time.monotonic(), False

@@ -110,8 +110,11 @@ COMMAND = obj("robotd.Command", {
 MISSION = obj("robotd.Mission", {"t": NUM, "state": STR, "reason": STR, "detail": STR,
                                  "goal": {"type": "array", "items": NUM, "minItems": 3, "maxItems": 3,
                                           "description": "x, y (m), θ (deg)"}}, ["t", "state"])
-LOOP_STATS = obj("robotd.LoopStats", {"t": NUM, "rate_hz": NUM, "ticks": INT, "lateness_p50_ms": NUM,
-                                      "lateness_p99_ms": NUM, "lateness_max_ms": NUM, "overruns": INT})
+LOOP_STATS = obj("robotd.LoopStats", {
+    "t": NUM, "rate_hz": {**NUM, "description": "mean tick rate since the mission started"}, "ticks": INT,
+    "lateness_p50_ms": {**NUM, "description": "over the ticks since the previous loop message (~1 s)"},
+    "lateness_p99_ms": {**NUM, "description": "idem"}, "lateness_max_ms": {**NUM, "description": "idem"},
+    "overruns": INT}, ["t", "ticks"])
 STATUS = obj("robotd.Status", {"robot": STR, "state": STR, "goal": {"type": ["array", "null"]}, "missions": INT,
                                "refusals": INT, "last": {"type": ["object", "null"]}}, ["robot", "state"])
 MISSION_CONFIG = obj("robotd.MissionConfig", {

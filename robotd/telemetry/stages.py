@@ -28,6 +28,9 @@ class StageTelemetry:
         self.emit, self.world, self.goal, self.wall0 = emit, world, goal, wall0
         self.announce = announce
         self.next_periodic = 0.0
+        self.stats = None  # the loop's LoopStats, when the loop statistics may be read per window
+        self._window_from = 0
+        self._scene: dict | None = None
 
     def wall(self, t: float) -> float:
         return self.wall0 + t
@@ -61,6 +64,35 @@ class StageTelemetry:
         self.emit("mission", {"t": t, "state": state, "reason": reason, "detail": detail,
                               "goal": [self.goal.x, self.goal.y, math.degrees(self.goal.theta)]}, self.wall(now))
 
+    def scene(self, t_wall: float) -> dict:
+        """The scene is fixed for a mission: built once, re-stamped each time."""
+        if self._scene is None:
+            self._scene = messages.scene_update(self.world, self.goal, t_wall)
+        ts = messages.stamp(t_wall)
+        for e in self._scene["entities"]:
+            e["timestamp"] = ts
+        return self._scene
+
+    def _window_stats(self, now: float) -> dict | None:
+        """Lateness percentiles over the ticks since the last ``loop`` message (about a second).
+
+        Sorting the whole mission's lateness every second would cost the tick milliseconds late
+        in a long mission; a window costs microseconds and says how the loop is doing now."""
+        lat = getattr(self.stats, "lateness", None)
+        if not isinstance(lat, list):
+            return None
+        window = sorted(lat[self._window_from:])
+        self._window_from = len(lat)
+        n = len(window)
+
+        def pct(q: float) -> float:
+            return window[min(n - 1, int(q * (n - 1) + 0.5))] * 1e3 if n else 0.0
+
+        ticks = self.stats.ticks
+        return {"rate_hz": ticks / now if now > 0 else 0.0, "ticks": ticks, "lateness_p50_ms": pct(0.5),
+                "lateness_p99_ms": pct(0.99), "lateness_max_ms": window[-1] * 1e3 if n else 0.0,
+                "overruns": self.stats.overruns}
+
     def event(self, now: float, text: str) -> None:
         self.emit("diagnostics", {"t": now, "event": text}, self.wall(now))
 
@@ -72,9 +104,11 @@ class StageTelemetry:
         w = self.wall(now)
         if self.announce is not None and now > 0:
             self.emit("config", {**self.announce, "t": now}, w)
-        self.emit("scene", messages.scene_update(self.world, self.goal, w), w)
-        if loop_stats is not None:
+        self.emit("scene", self.scene(w), w)
+        ls = self._window_stats(now)
+        if ls is None and loop_stats is not None:
             ls = loop_stats()
+        if ls is not None:
             self.emit("loop", {"t": now, **{k: ls[k] for k in (
                 "rate_hz", "ticks", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms", "overruns")}}, w)
         self.emit("diagnostics", {"t": now, "counters": json.loads(json.dumps(counters(), default=str))}, w)
