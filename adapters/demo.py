@@ -68,12 +68,16 @@ async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
     return loop, fw, code
 
 
-def write_serial_log(out_dir: Path, robot_id: str, summary: dict, fw: MockFirmware) -> Path:
-    """The serial side of the demo (what the board was told), next to the MCAP log."""
+def write_serial_log(out_dir: Path, robot_id: str, summary: dict, fw: MockFirmware, stamp: str | None = None) -> Path:
+    """The serial side of the demo (what the board was told), next to the MCAP log and named with
+    its ``stamp``. ``t`` is wall-clock time (s since the epoch), the clock of the MCAP's log times,
+    so the two line up; ``t_monotonic`` is the firmware's own reading."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"demo-{robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-serial.jsonl"
+    stamp = stamp or time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
+    path = out_dir / f"demo-{robot_id}-{stamp}-serial.jsonl"
+    wall_minus_mono = time.time() - time.monotonic()
     with path.open("w", encoding="utf-8") as fh:
         fh.write(json.dumps({"summary": summary}) + "\n")
         for t, cmd in fw.received:
-            fh.write(json.dumps({"t": t, "serial": cmd}) + "\n")
+            fh.write(json.dumps({"t": t + wall_minus_mono, "t_monotonic": t, "serial": cmd}) + "\n")
     return path

@@ -104,7 +104,9 @@ def demo(
         raise fail(str(e)) from None
     summary = loop.summary()
     summary["log"] = loop.log_path
-    summary["serial_log"] = str(write_serial_log(out_dir, cfg.robot_id, summary, fw))
+    # the serial log carries the MCAP's time stamp in its name (<robot>-<UTC>.mcap)
+    stamp = Path(loop.log_path).stem.removeprefix(f"{cfg.robot_id}-") if loop.log_path else None
+    summary["serial_log"] = str(write_serial_log(out_dir, cfg.robot_id, summary, fw, stamp))
     if as_json:
         typer.echo(json.dumps(summary))
     else:
