@@ -133,6 +133,9 @@ telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`)
   record: true        # embedded recorder: this robot's key space → <log_dir>/<robot>-<UTC>.mcap
   log_dir: logs
   queue_size: 10000   # recorder queue; what does not fit is dropped and counted (diagnostics)
+  # foxglove:         # live view in the Foxglove app (off unless this section is here; --foxglove[=HOST:PORT])
+  #   listen: 127.0.0.1:8765   # loopback only: the Foxglove WebSocket protocol has no authentication
+  #   enabled: true            # (watch from another machine through `ssh -L 8765:127.0.0.1:8765 robot`)
   # Zenoh multicast scouting is always off: peers and clients connect explicitly.
 
 sim:                  # `robotd sim`

@@ -172,3 +172,35 @@ def test_foxglove_listen_is_loopback_only_and_well_formed(listen):
     r = robotd("run", str(ROOT / "configs" / "sim.yaml"), f"--foxglove={listen}", "--json")
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.startswith("robotd: error: --foxglove: ") and len(r.stderr.splitlines()) == 1, r.stderr
+
+
+def test_layout_shows_only_streams_and_fields_robotd_publishes():
+    from helpers import robotd
+
+    r = robotd("log", "layout", "--robot", "sim1")
+    assert r.returncode == 0, r.stderr
+    layout = json.loads(r.stdout)
+    found: list[tuple[str, dict]] = []
+
+    def walk(node) -> None:  # noqa: ANN001
+        if isinstance(node, dict):
+            if node.get("type") == "panel":
+                found.append((node["panelType"], node["config"]))
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(layout)
+    kinds = [k for k, _ in found]
+    assert kinds.count("ThreeDee") == 1 and kinds.count("Plot") == 3
+    topics = {f"robotd/sim1/{s}" for s in STREAMS}
+    for kind, cfg in found:
+        if kind == "ThreeDee":
+            assert {"robotd/sim1/scene", "robotd/sim1/pose/filtered"} <= set(cfg["topics"]) <= topics
+        else:
+            for series in cfg["paths"]:
+                topic, field = series["value"].rsplit(".", 1)
+                topic = topic.strip('"')
+                assert topic in topics and field in schema_for(topic.split("/", 2)[2])["properties"], series

@@ -187,6 +187,24 @@ def log_recover(
         typer.echo(str(r.out))
 
 
+@log_app.command("layout")
+def log_layout(
+    robot: Annotated[str, typer.Option(help="Robot id whose topics the panels show.")] = "robot1",
+    out: Annotated[Path | None, typer.Option(help="Write the layout here (default: stdout).")] = None,
+) -> None:
+    """A Foxglove layout for a robot, live or from a log: 3D panel (room, obstacles, goal, filtered and
+    rejected poses), heading error, v and ω before and after the limits. Import it in Foxglove with
+    Layouts → Import from file."""
+    from robotd.telemetry.foxglove import layout
+
+    text = layout(robot)
+    if out is None:
+        typer.echo(text)
+    else:
+        out.write_text(text + "\n", encoding="utf-8")
+        typer.echo(str(out))
+
+
 @app.command()
 def record(
     keyexpr: Annotated[str, typer.Argument(help="Zenoh key expression to record.")] = "robotd/**",

@@ -129,3 +129,36 @@ class FoxgloveBridge:
         self.server.stop()
         for ch in self._channels.values():
             ch.close()
+
+
+def layout(robot_id: str) -> str:
+    """A Foxglove layout (JSON, built with foxglove-sdk's layout types) for one robot: the 3D panel
+    with the room, obstacles, goal and the filtered and rejected poses; plots of the heading error
+    and of v and ω before and after the limits."""
+    import foxglove.layouts as fl
+
+    def topic(stream: str) -> str:
+        return key(robot_id, stream)
+
+    def path(stream: str, field: str) -> str:
+        return f'"{topic(stream)}".{field}'  # our topic names have no leading slash: quoted
+
+    three_d = fl.ThreeDeePanel(title=f"{robot_id}: world", config=fl.ThreeDeeConfig(
+        follow_tf="world", topics={
+            topic("scene"): fl.BaseRendererSceneUpdateTopicSettings(visible=True),
+            topic("pose/filtered"): fl.BaseRendererPoseTopicSettings(visible=True, type="arrow", color="#1f77b4"),
+            topic("pose/rejected"): fl.BaseRendererPoseTopicSettings(visible=True, type="arrow", color="#d62728"),
+        }))
+
+    def plot(title: str, series: list[tuple[str, str, str]]) -> fl.PlotPanel:
+        return fl.PlotPanel(title=title, config=fl.PlotConfig(show_legend=True, paths=[
+            fl.PlotSeries(value=path(stream, field), label=label)
+            for stream, field, label in series]))
+
+    plots = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=plot("heading error [deg]", [("cmd", "heading_error_deg", "θ − θ_goal")])),
+        fl.SplitItem(content=plot("v [m/s]", [("cmd", "v_raw", "v before limits"), ("cmd", "v", "v sent")])),
+        fl.SplitItem(content=plot("ω [rad/s]", [("cmd", "omega_raw", "ω before limits"), ("cmd", "omega", "ω sent")])),
+    ])
+    return fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=1.2, content=three_d), fl.SplitItem(proportion=1, content=plots)])).to_json()

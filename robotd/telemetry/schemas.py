@@ -102,6 +102,7 @@ TICK = obj("robotd.Tick", {"t": {**NUM, "description": "mission time, s (daemon 
            ["t", "k", "state", "commanded"])
 COMMAND = obj("robotd.Command", {
     "t": NUM, "k": INT, "pose": POSE2,
+    "heading_error_deg": {**NUM, "description": "θ − θ_goal, wrapped to (−180°, 180°]: for live plots"},
     "phi": NUM, "s_d": NUM, "F": {"type": "array", "items": NUM}, "theta_d": NUM, "sigma": INT,
     "v_raw": NUM, "omega_raw": NUM, "v": NUM, "omega": NUM,
     "prev": {"type": "array", "items": NUM, "minItems": 2, "maxItems": 2,

@@ -11,6 +11,7 @@ import json
 import math
 from collections.abc import Callable
 
+from robotd.control.angles import wrap
 from robotd.control.controller import Command
 from robotd.control.world import Pose, World
 from robotd.runtime.adapters import PoseSample
@@ -52,8 +53,8 @@ class StageTelemetry:
             prev: tuple[float, float]) -> None:
         s = c.sample
         msg = {"t": t, "k": k, "pose": {"t": pose.t, "x": pose.x, "y": pose.y, "theta": pose.theta},
-               "sigma": c.sigma, "v_raw": c.v, "omega_raw": c.omega, "v": v, "omega": w, "prev": list(prev),
-               "theta_d": c.theta_d}
+               "heading_error_deg": math.degrees(wrap(pose.theta - self.goal.theta)), "sigma": c.sigma,
+               "v_raw": c.v, "omega_raw": c.omega, "v": v, "omega": w, "prev": list(prev), "theta_d": c.theta_d}
         if s is not None:
             msg.update(phi=s.phi, s_d=s.s_d, F=list(s.F))
         self.emit("cmd", msg, self.wall(now))
