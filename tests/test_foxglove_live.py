@@ -204,3 +204,47 @@ def test_layout_shows_only_streams_and_fields_robotd_publishes():
                 topic, field = series["value"].rsplit(".", 1)
                 topic = topic.strip('"')
                 assert topic in topics and field in schema_for(topic.split("/", 2)[2])["properties"], series
+
+
+@pytest.fixture
+def procs():
+    started: list[subprocess.Popen] = []
+    yield started
+    for p in started:
+        if p.poll() is None:
+            p.terminate()
+        try:
+            p.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.communicate()
+
+
+def test_serve_and_republish_serve_foxglove_too(tmp_path, procs):
+    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    d["telemetry"] = {"listen": [f"tcp/127.0.0.1:{free_port()}"], "record": False}
+    cfg = tmp_path / "serve.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    srv = subprocess.Popen([sys.executable, "-m", "robotd.cli", "serve", str(cfg),
+                            f"--foxglove=127.0.0.1:{free_port()}"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs.append(srv)
+    url = wait_stderr(srv, "foxglove: ws://").split()[1]
+    got, _ = asyncio.run(watch(url, ["robotd/sim1/status"], {"robotd/sim1/status": 2}))
+    assert all(m["robot"] == "sim1" and m["state"] == "idle" for m in got["robotd/sim1/status"])
+    # a recorded log, republished: its topics come back over Foxglove
+    from helpers import robotd
+
+    r = robotd("sim", str(ROOT / "configs" / "sim.yaml"), "--json", "--no-plot", "--out-dir", str(tmp_path))
+    log = json.loads(r.stdout)["log"]
+    d["telemetry"]["listen"] = [f"tcp/127.0.0.1:{free_port()}"]  # the daemon above holds the first port
+    rcfg = tmp_path / "replay.yaml"
+    rcfg.write_text(yaml.safe_dump(d))
+    rep = subprocess.Popen([sys.executable, "-m", "robotd.cli", "replay", log, "--republish", "--speed", "0.5",
+                            "--config", str(rcfg), f"--foxglove=127.0.0.1:{free_port()}"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs.append(rep)
+    url = wait_stderr(rep, "foxglove: ws://").split()[1]
+    got, advertised = asyncio.run(watch(url, ["robotd/sim1/cmd"], {"robotd/sim1/cmd": 20}))
+    assert "robotd/sim1/scene" in {ch["topic"] for ch in advertised.values()}
+    assert all(valid("cmd", m) for m in got["robotd/sim1/cmd"])

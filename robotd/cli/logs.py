@@ -89,10 +89,15 @@ def replay(
         from robotd.telemetry.republish import republish as rp
 
         base = cfg or config_for(log)
+        from robotd.telemetry.bus import BusError
+
         try:
             r["republished"] = rp(log, with_foxglove(base, foxglove).telemetry, speed)
         except ConfigError as e:
             raise fail(str(e)) from None
+        except BusError as e:
+            raise fail(f"telemetry.listen: {e}; set telemetry.listen in the --config file "
+                       "(e.g. [tcp/127.0.0.1:7448])") from None
     if as_json:
         typer.echo(json.dumps(r))
     else:
