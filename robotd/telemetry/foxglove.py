@@ -25,6 +25,8 @@ from robotd.telemetry.recorder import stream_of
 from robotd.telemetry.schemas import STREAMS, schema_for
 
 DEFAULT_LISTEN = "127.0.0.1:8765"  # Foxglove's usual port
+RING = 512  # samples kept per stream for a viewer that falls behind
+RELAY_PERIOD_S = 0.02
 TUNNEL_HINT = "tunnel it instead: ssh -L 8765:127.0.0.1:8765 <robot>"
 
 
@@ -68,6 +70,8 @@ class FoxgloveBridge:
         self._subs: dict[str, object] = {}  # topic → Zenoh subscriber, while a client watches it
         self._watchers: dict[str, set[int]] = {}
         self.relayed = 0
+        self._stop = threading.Event()
+        self._relay = threading.Thread(target=self._run_relay, name="robotd-foxglove", daemon=True)
         for topic in topics:
             self.add_topic(topic)
         try:
@@ -76,6 +80,7 @@ class FoxgloveBridge:
         except Exception as e:  # noqa: BLE001 — the SDK reports a busy port as a generic RuntimeError
             raise ConfigError("telemetry.foxglove.listen", f"cannot listen on {host}:{port}: {e}; pick another "
                                                            "port (--foxglove=127.0.0.1:8766)") from None
+        self._relay.start()
         self.url = f"ws://{'[' + host + ']' if ':' in host else host}:{self.server.port}"
 
     @property
@@ -103,7 +108,9 @@ class FoxgloveBridge:
             watchers = self._watchers.setdefault(topic, set())
             watchers.add(client.id)
             if topic not in self._subs:
-                self._subs[topic] = self.session.declare_subscriber(topic, self._relay_to(ch))
+                import zenoh
+
+                self._subs[topic] = self.session.declare_subscriber(topic, zenoh.handlers.RingChannel(RING))
 
     def on_unsubscribe(self, client, channel) -> None:  # noqa: ANN001
         topic = channel.topic
@@ -113,15 +120,31 @@ class FoxgloveBridge:
             if not watchers and topic in self._subs:
                 self._subs.pop(topic).undeclare()
 
-    def _relay_to(self, ch):  # noqa: ANN001, ANN202
-        def relay(sample) -> None:  # noqa: ANN001 — Zenoh's callback thread
-            # the sender's clock as log time, as in the MCAP log: plots line up with the recording
-            ns = read_wall_attachment(sample.attachment) or time.time_ns()
-            ch.log(sample.payload.to_bytes(), log_time=ns)
-            self.relayed += 1
-        return relay
+    def _run_relay(self) -> None:
+        n = 0
+        while not self._stop.wait(RELAY_PERIOD_S):
+            with self._lock:
+                pending = [(self._channels[t], sub) for t, sub in self._subs.items()]
+            for ch, sub in pending:
+                while (sample := self._next(sub)) is not None:
+                    # the sender's clock as log time, as in the MCAP log: plots line up with the recording
+                    ns = read_wall_attachment(sample.attachment) or time.time_ns()
+                    ch.log(sample.payload.to_bytes(), log_time=ns)
+                    self.relayed += 1
+                    n += 1
+                    if n % 16 == 0:
+                        time.sleep(0)  # hand the GIL back: a control tick may be due
+
+    @staticmethod
+    def _next(sub):  # noqa: ANN001, ANN205
+        try:
+            return sub.try_recv()
+        except Exception:  # noqa: BLE001 — undeclared meanwhile (the client left): nothing more to relay
+            return None
 
     def stop(self) -> None:
+        self._stop.set()
+        self._relay.join(timeout=5)
         with self._lock:
             for sub in self._subs.values():
                 sub.undeclare()
