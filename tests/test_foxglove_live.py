@@ -248,3 +248,11 @@ def test_serve_and_republish_serve_foxglove_too(tmp_path, procs):
     got, advertised = asyncio.run(watch(url, ["robotd/sim1/cmd"], {"robotd/sim1/cmd": 20}))
     assert "robotd/sim1/scene" in {ch["topic"] for ch in advertised.values()}
     assert all(valid("cmd", m) for m in got["robotd/sim1/cmd"])
+
+
+def test_bare_foxglove_flag_means_the_default_loopback_address():
+    from robotd.cli.daemon import bare_foxglove_flag
+
+    assert bare_foxglove_flag(["run", "c.yaml", "--foxglove", "--speed", "2"]) == [
+        "run", "c.yaml", "--foxglove=127.0.0.1:8765", "--speed", "2"]
+    assert bare_foxglove_flag(["run", "c.yaml", "--foxglove=[::1]:9000"]) == ["run", "c.yaml", "--foxglove=[::1]:9000"]

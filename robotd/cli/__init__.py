@@ -15,6 +15,7 @@ __all__ = ["app", "main"]
 
 
 def main() -> None:
+    sys.argv[1:] = daemon.bare_foxglove_flag(sys.argv[1:])
     try:
         app()
     except KeyboardInterrupt:

@@ -19,10 +19,17 @@ from robotd.cli.common import (
 )
 from robotd.config.schema import ConfigError
 
+FOXGLOVE_DEFAULT = "127.0.0.1:8765"
 FoxgloveOpt = Annotated[str | None, typer.Option(
-    "--foxglove", metavar="[HOST:PORT]", is_flag=False, flag_value="127.0.0.1:8765",
+    "--foxglove", metavar="[=HOST:PORT]",
     help="Serve every stream live to Foxglove over WebSocket (loopback; default 127.0.0.1:8765); "
          "overrides telemetry.foxglove.")]
+
+
+def bare_foxglove_flag(argv: list[str]) -> list[str]:
+    """``--foxglove`` alone means the default address: typer's options take a value or none, not
+    either, so a bare flag is given its value before parsing (``--foxglove=HOST:PORT`` picks one)."""
+    return [f"--foxglove={FOXGLOVE_DEFAULT}" if a == "--foxglove" else a for a in argv]
 
 
 def with_foxglove(cfg, foxglove: str | None):  # noqa: ANN001, ANN201 — Config
