@@ -71,6 +71,7 @@ class FoxgloveBridge:
         self._watchers: dict[str, set[int]] = {}
         self.relayed = 0
         self._stop = threading.Event()
+        self._watched = threading.Event()  # some client subscribed: the relay thread runs only then
         self._relay = threading.Thread(target=self._run_relay, name="robotd-foxglove", daemon=True)
         for topic in topics:
             self.add_topic(topic)
@@ -111,6 +112,7 @@ class FoxgloveBridge:
                 import zenoh
 
                 self._subs[topic] = self.session.declare_subscriber(topic, zenoh.handlers.RingChannel(RING))
+                self._watched.set()
 
     def on_unsubscribe(self, client, channel) -> None:  # noqa: ANN001
         topic = channel.topic
@@ -119,10 +121,15 @@ class FoxgloveBridge:
             watchers.discard(client.id)
             if not watchers and topic in self._subs:
                 self._subs.pop(topic).undeclare()
+                if not self._subs:
+                    self._watched.clear()
 
     def _run_relay(self) -> None:
         n = 0
-        while not self._stop.wait(RELAY_PERIOD_S):
+        while True:
+            self._watched.wait()  # blocked, off the GIL, while nobody watches
+            if self._stop.wait(RELAY_PERIOD_S):
+                return
             with self._lock:
                 pending = [(self._channels[t], sub) for t, sub in self._subs.items()]
             for ch, sub in pending:
@@ -144,6 +151,7 @@ class FoxgloveBridge:
 
     def stop(self) -> None:
         self._stop.set()
+        self._watched.set()
         self._relay.join(timeout=5)
         with self._lock:
             for sub in self._subs.values():
