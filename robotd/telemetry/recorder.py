@@ -26,7 +26,7 @@ import msgspec
 from mcap.writer import CompressionType, Writer
 
 from robotd.telemetry.bus import PREFIX, read_wall_attachment
-from robotd.telemetry.schemas import schema_for, valid
+from robotd.telemetry.schemas import compile_all, schema_for, valid
 
 MISSION_METADATA = "robotd.mission"
 _decode = msgspec.json.Decoder().decode  # ~3x json.loads: the recorder validates every message
@@ -109,6 +109,7 @@ class Recorder:
     def __init__(self, session, keyexpr: str, path: str | Path, queue_size: int = 10000,  # noqa: ANN001
                  metadata: dict[str, dict[str, str]] | None = None, flush_s: float = 0.4):
         self.session, self.keyexpr = session, keyexpr
+        compile_all()
         self.log = McapLog(path, metadata)
         self.path = self.log.path
         self.flush_s = flush_s

@@ -145,14 +145,27 @@ def schema_for(stream: str) -> dict:
     return STREAMS.get(stream, obj(f"robotd.{stream.replace('/', '_')}", {}))
 
 
-_validators: dict[str, Callable[[Any], Any]] = {}
+_validators: dict[str, Callable[[Any], Any]] = {}  # by schema title
+
+
+def validator(stream: str) -> Callable[[Any], Any]:
+    schema = schema_for(stream)
+    v = _validators.get(schema["title"])
+    if v is None:
+        v = _validators[schema["title"]] = fastjsonschema.compile(schema)
+    return v
+
+
+def compile_all() -> None:
+    """Compile every stream's validator now (SceneUpdate's takes ~0.1 s): a daemon does it before
+    its loop starts, not on the recorder's thread in the middle of the first ticks."""
+    for stream in STREAMS:
+        validator(stream)
 
 
 def valid(stream: str, msg: Any) -> bool:
-    """Whether a decoded message matches its stream's schema (compiled once per stream)."""
-    v = _validators.get(stream)
-    if v is None:
-        v = _validators[stream] = fastjsonschema.compile(schema_for(stream))
+    """Whether a decoded message matches its stream's schema (compiled once per schema)."""
+    v = validator(stream)
     try:
         v(msg)
     except fastjsonschema.JsonSchemaException:
