@@ -101,7 +101,7 @@ def live_run(tmp_path):
 
 def test_run_serves_pose_and_scene_to_a_foxglove_client(live_run):
     proc, url = live_run
-    assert url == url.replace("0.0.0.0", "")  # loopback, as asked
+    assert url.startswith("ws://127.0.0.1:")  # loopback, as asked
     pose, scene = "robotd/sim1/pose/filtered", "robotd/sim1/scene"
     got, advertised = asyncio.run(watch(url, [pose, scene], {pose: 50, scene: 1}))
     # every robotd stream advertised, each with the JSON Schema the MCAP log stores
