@@ -19,11 +19,39 @@ from robotd.cli.common import (
 )
 from robotd.config.schema import ConfigError
 
+FOXGLOVE_DEFAULT = "127.0.0.1:8765"
+FoxgloveOpt = Annotated[str | None, typer.Option(
+    "--foxglove", metavar="[=HOST:PORT]",
+    help="Serve every stream live to Foxglove over WebSocket (loopback; default 127.0.0.1:8765); "
+         "overrides telemetry.foxglove.")]
+
+
+def bare_foxglove_flag(argv: list[str]) -> list[str]:
+    """``--foxglove`` alone means the default address: typer's options take a value or none, not
+    either, so a bare flag is given its value before parsing (``--foxglove=HOST:PORT`` picks one)."""
+    return [f"--foxglove={FOXGLOVE_DEFAULT}" if a == "--foxglove" else a for a in argv]
+
+
+def with_foxglove(cfg, foxglove: str | None):  # noqa: ANN001, ANN201 — Config
+    """The config with ``--foxglove`` applied (validated: loopback only)."""
+    from dataclasses import replace
+
+    from robotd.telemetry.foxglove import parse_listen
+
+    if foxglove is None:
+        return cfg
+    try:
+        parse_listen(foxglove, "--foxglove")
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    return replace(cfg, telemetry=replace(cfg.telemetry, foxglove=foxglove))
+
 
 @app.command()
 def serve(
     config: ConfigArg,
     speed: Annotated[float, typer.Option(help="Clock speed for missions (simulated adapters only).")] = 1.0,
+    foxglove: FoxgloveOpt = None,
 ) -> None:
     """Wait for missions over Zenoh (queryables robotd/<id>/mission/start|abort|status).
 
@@ -35,20 +63,30 @@ def serve(
 
     from robotd.runtime.serve import Server
 
-    cfg = load_config(config)
+    cfg = with_foxglove(load_config(config), foxglove)
     if speed <= 0:
         raise fail(f"--speed: expected a number > 0, got {speed:g}")
+    from robotd.runtime.assemble import start_foxglove
     from robotd.telemetry.bus import BusError
 
     srv = Server(cfg, speed)
+    live: list = []
 
     def ready(s: Server) -> None:
+        if cfg.telemetry.enabled:
+            live.append(start_foxglove(s.bus.session, cfg.telemetry, cfg.robot_id))
         typer.echo(f"serving robotd/{cfg.robot_id}/mission/{{start,abort,status}}", err=True)
 
     try:
         code = asyncio.run(srv.serve(ready))
     except BusError as e:  # a router that does not answer is a device that does not respond (1)
         raise fail(f"telemetry.{e.field}: {e}", 1 if e.field == "connect" else 2) from None
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    finally:
+        for fox in live:
+            if fox is not None:
+                fox.stop()
     raise typer.Exit(code)
 
 
@@ -61,6 +99,7 @@ def run(
     speed: Annotated[float, typer.Option(help="Run the clock N× faster (only with simulated adapters).")] = 1.0,
     as_json: JsonOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+    foxglove: FoxgloveOpt = None,
 ) -> None:
     """Run one mission with the configured pose source and drive, then exit.
 
@@ -71,7 +110,7 @@ def run(
     from robotd.control.world import Pose
     from robotd.runtime import assemble as runtime
 
-    cfg = load_config(config)
+    cfg = with_foxglove(load_config(config), foxglove)
     if speed <= 0:
         raise fail(f"--speed: expected a number > 0, got {speed:g}")
     if goal is not None:

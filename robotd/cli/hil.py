@@ -17,6 +17,7 @@ from robotd.cli.common import (
     load_config,
     parse_goal,
 )
+from robotd.cli.daemon import FoxgloveOpt, with_foxglove
 from robotd.config.schema import ConfigError
 from robotd_adapters.coroware import Kinematics
 
@@ -91,6 +92,7 @@ def demo(
                                               "0.5 % of frames; the outlier gate must reject them.")] = True,
     as_json: JsonOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
+    foxglove: FoxgloveOpt = None,
 ) -> None:
     """Hardware-in-the-loop demo, in real time: mock CoroWare firmware on a pseudo-terminal and a
     Vicon-style emitter on loopback, both driven by one simulated robot, and the daemon with the
@@ -100,7 +102,7 @@ def demo(
     from robotd_adapters.demo import run_demo, write_serial_log
     from robotd_adapters.serial_port import check_baud
 
-    cfg = load_config(config)
+    cfg = with_foxglove(load_config(config), foxglove)
     if cfg.start is None:
         raise fail(f"{config}: start: missing (the simulated robot needs a start pose)")
     try:
@@ -117,7 +119,9 @@ def demo(
         raise fail(str(e)) from None
     summary = loop.summary()
     summary["log"] = loop.log_path
-    summary["serial_log"] = str(write_serial_log(out_dir, cfg.robot_id, summary, fw))
+    # the serial log carries the MCAP's time stamp in its name (<robot>-<UTC>.mcap)
+    stamp = Path(loop.log_path).stem.removeprefix(f"{cfg.robot_id}-") if loop.log_path else None
+    summary["serial_log"] = str(write_serial_log(out_dir, cfg.robot_id, summary, fw, stamp))
     if as_json:
         typer.echo(json.dumps(summary))
     else:

@@ -160,6 +160,7 @@ def _telemetry(tn: Node, path: str, robot_id: str) -> BusSettings:
         log_dir=tn.string("log_dir", "logs"),
         queue_size=tn.integer("queue_size", 10000, ge=10),
         allow_network=tn.boolean("allow_network", False),
+        foxglove=_foxglove_listen(tn),
     )
     tn.done()
     problem = bus.exposure_problem(settings)
@@ -342,6 +343,20 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
                   adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation,
                   dilation_radius, motion)
+
+
+def _foxglove_listen(tn) -> str | None:  # noqa: ANN001 — the telemetry Node
+    """telemetry.foxglove: {listen: HOST:PORT} — the live view, off unless the section is there."""
+    if not tn.has("foxglove"):
+        return None
+    from robotd.telemetry.foxglove import DEFAULT_LISTEN, parse_listen
+
+    fn = tn.section("foxglove")
+    listen = fn.string("listen", DEFAULT_LISTEN)
+    enabled = fn.boolean("enabled", True)
+    fn.done()
+    parse_listen(listen, "telemetry.foxglove.listen")
+    return listen if enabled else None
 
 
 def zenoh_config_problem(p: Path) -> str | None:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import zenoh
 
 PREFIX = "robotd"
@@ -38,6 +39,7 @@ class BusSettings:
     log_dir: str = "logs"
     queue_size: int = 10000
     allow_network: bool = False  # endpoints off this machine allowed (then authentication is required)
+    foxglove: str | None = None  # HOST:PORT of the live Foxglove WebSocket server (robotd/telemetry/foxglove.py)
 
 
 def _zerr(e: Exception) -> str:
@@ -187,6 +189,11 @@ def open_session(s: BusSettings) -> zenoh.Session:
                        f"{_who(s, conf)}", "connect") from None
 
 
+# One encoder for every message: msgspec's JSON encoder is ~6x faster than json.dumps and is
+# what keeps telemetry's share of the control tick small (bench/bench_telemetry.py).
+encode = msgspec.json.Encoder().encode
+
+
 def key(robot_id: str, stream: str) -> str:
     return f"{PREFIX}/{robot_id}/{stream}"
 
@@ -216,7 +223,7 @@ class Bus:
         pub = self._pubs.get(stream)
         if pub is None:
             pub = self._pubs[stream] = self.session.declare_publisher(key(self.robot_id, stream))
-        pub.put(json.dumps(msg, separators=(",", ":")), attachment=wall_attachment(t_wall or time.time()))
+        pub.put(encode(msg), attachment=wall_attachment(t_wall or time.time()))
         self.published += 1
 
     def close(self) -> None:

@@ -11,6 +11,7 @@ import json
 import math
 from collections.abc import Callable
 
+from robotd.control.angles import wrap
 from robotd.control.controller import Command
 from robotd.control.world import Pose, World
 from robotd.runtime.adapters import PoseSample
@@ -20,9 +21,17 @@ Emit = Callable[[str, dict, float], None]
 
 
 class StageTelemetry:
-    def __init__(self, emit: Emit, world: World, goal: Pose, wall0: float):
+    """``announce`` is the mission's ``config`` message (robotd.MissionConfig): sent as the mission
+    starts and with every periodic batch, so any recorder on the bus — embedded, standalone or a
+    router's — can store the config and goal of each mission as MCAP metadata."""
+
+    def __init__(self, emit: Emit, world: World, goal: Pose, wall0: float, announce: dict | None = None):
         self.emit, self.world, self.goal, self.wall0 = emit, world, goal, wall0
+        self.announce = announce
         self.next_periodic = 0.0
+        self.stats = None  # the loop's LoopStats, when the loop statistics may be read per window
+        self._window_from = 0
+        self._scene: dict | None = None
 
     def wall(self, t: float) -> float:
         return self.wall0 + t
@@ -44,15 +53,46 @@ class StageTelemetry:
             prev: tuple[float, float]) -> None:
         s = c.sample
         msg = {"t": t, "k": k, "pose": {"t": pose.t, "x": pose.x, "y": pose.y, "theta": pose.theta},
-               "sigma": c.sigma, "v_raw": c.v, "omega_raw": c.omega, "v": v, "omega": w, "prev": list(prev),
-               "theta_d": c.theta_d}
+               "heading_error_deg": math.degrees(wrap(pose.theta - self.goal.theta)), "sigma": c.sigma,
+               "v_raw": c.v, "omega_raw": c.omega, "v": v, "omega": w, "prev": list(prev), "theta_d": c.theta_d}
         if s is not None:
             msg.update(phi=s.phi, s_d=s.s_d, F=list(s.F))
         self.emit("cmd", msg, self.wall(now))
 
     def mission(self, now: float, t: float, state: str, reason: str = "", detail: str = "") -> None:
+        if state == "running" and self.announce is not None:
+            self.emit("config", {**self.announce, "t": now}, self.wall(now))
         self.emit("mission", {"t": t, "state": state, "reason": reason, "detail": detail,
                               "goal": [self.goal.x, self.goal.y, math.degrees(self.goal.theta)]}, self.wall(now))
+
+    def scene(self, t_wall: float) -> dict:
+        """The scene is fixed for a mission: built once, re-stamped each time."""
+        if self._scene is None:
+            self._scene = messages.scene_update(self.world, self.goal, t_wall)
+        ts = messages.stamp(t_wall)
+        for e in self._scene["entities"]:
+            e["timestamp"] = ts
+        return self._scene
+
+    def _window_stats(self, now: float) -> dict | None:
+        """Lateness percentiles over the ticks since the last ``loop`` message (about a second).
+
+        Sorting the whole mission's lateness every second would cost the tick milliseconds late
+        in a long mission; a window costs microseconds and says how the loop is doing now."""
+        lat = getattr(self.stats, "lateness", None)
+        if not isinstance(lat, list):
+            return None
+        window = sorted(lat[self._window_from:])
+        self._window_from = len(lat)
+        n = len(window)
+
+        def pct(q: float) -> float:
+            return window[min(n - 1, int(q * (n - 1) + 0.5))] * 1e3 if n else 0.0
+
+        ticks = self.stats.ticks
+        return {"rate_hz": ticks / now if now > 0 else 0.0, "ticks": ticks, "lateness_p50_ms": pct(0.5),
+                "lateness_p99_ms": pct(0.99), "lateness_max_ms": window[-1] * 1e3 if n else 0.0,
+                "overruns": self.stats.overruns}
 
     def event(self, now: float, text: str) -> None:
         self.emit("diagnostics", {"t": now, "event": text}, self.wall(now))
@@ -63,9 +103,13 @@ class StageTelemetry:
             return
         self.next_periodic = now + 1.0
         w = self.wall(now)
-        self.emit("scene", messages.scene_update(self.world, self.goal, w), w)
-        if loop_stats is not None:
+        if self.announce is not None and now > 0:
+            self.emit("config", {**self.announce, "t": now}, w)
+        self.emit("scene", self.scene(w), w)
+        ls = self._window_stats(now)
+        if ls is None and loop_stats is not None:
             ls = loop_stats()
+        if ls is not None:
             self.emit("loop", {"t": now, **{k: ls[k] for k in (
                 "rate_hz", "ticks", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms", "overruns")}}, w)
         self.emit("diagnostics", {"t": now, "counters": json.loads(json.dumps(counters(), default=str))}, w)
