@@ -170,7 +170,8 @@ def test_foxglove_listen_is_loopback_only_and_well_formed(listen):
     from helpers import robotd
 
     r = robotd("run", str(ROOT / "configs" / "sim.yaml"), f"--foxglove={listen}", "--json")
-    assert r.returncode == 2 and r.stdout == ""
+    assert r.returncode == 2
+    assert [p["field"] for p in json.loads(r.stdout)["problems"]] == ["--foxglove"]  # --json: one object
     assert r.stderr.startswith("robotd: error: --foxglove: ") and len(r.stderr.splitlines()) == 1, r.stderr
 
 

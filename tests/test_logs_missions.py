@@ -44,7 +44,7 @@ def three_missions(tmp_path_factory):
         forger = open_session(BusSettings(mode="client", listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
         try:
             for n, goal in enumerate(GOALS, 1):
-                ok, body = ask(port, "m1", "start", {"goal": list(goal)})
+                ok, body = ask(port, "m1", "start", {"robot": "m1", "goal": list(goal)})
                 assert ok, body
                 if n == 2:
                     forger.put("robotd/m1/cmd", json.dumps({"t": 1.0, "k": 3, "v": 9.9}))

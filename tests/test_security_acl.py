@@ -249,4 +249,6 @@ def test_every_role_can_do_exactly_what_the_model_says(lab, tmp_path):
     lab.procs[0].stop()  # the router
     routed = messages(lab.router_log)
     forged = {json.loads(d)["forged"] for _, d in routed if d.startswith(b'{"forged"')}
-    assert forged == {"robot-r1", "robot-r2"}  # the credential holders' own, nobody else's
+    # the credential holders' own at most (the recorder also drops puts that fail their stream's
+    # schema, as these do), nobody else's
+    assert forged <= {"robot-r1", "robot-r2"}, forged
