@@ -1,0 +1,263 @@
+"""`robotd sweep`: thousands of starts of one world simulated at once, each classified.
+
+Every start runs the closed loop of ``robotd sim`` — controller, limits (as the daemon's loop
+applies them), plant, collision check — step for step, but as arrays over the whole batch
+(robotd/control/batch_*.py). A start leaves the batch the step it finishes, so the cost of a
+step follows the robots still moving.
+
+Outcomes: ``arrived`` (the controller's arrival tolerance), ``collided`` (clearance ≤ 0, the
+sim's fault), and at the end of the duration either ``stalled`` — the robot spent the last
+``stall_window_s`` within ``stall_radius_m`` of one of φ's critical points other than the goal
+(from ``robotd check``'s search) — or ``timeout``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robotd.config import Config
+from robotd.control.batch_angles import wrap
+from robotd.control.batch_controller import BatchController
+from robotd.control.batch_field import BatchField
+from robotd.control.batch_limits import apply_limits
+from robotd.control.limits import Limits
+from robotd.offline.check import CriticalPoint, critical_points
+from robotd.offline.sweep_clearance import BatchClearance
+from robotd.offline.sweep_plant import make_plant
+from robotd.offline.sweep_starts import Starts
+
+OUTCOMES = ("arrived", "collided", "stalled", "timeout")
+ARRIVED, COLLIDED, STALLED, TIMEOUT = range(4)
+SIM_REASON = {"arrived": "arrived", "collided": "fault", "stalled": "timeout", "timeout": "timeout"}
+
+
+@dataclass(frozen=True)
+class SweepParams:
+    dt: float = 0.01
+    duration_s: float = 20.0
+    limits: Limits | None = field(default_factory=Limits)  # None: commands go to the plant unlimited
+    plant: str = "ideal"
+    stall_radius_m: float | None = None  # None: 10 % of the room's half-size
+    stall_window_s: float | None = None  # None: the last quarter of the duration
+
+
+@dataclass
+class Progress:
+    t: float
+    duration_s: float
+    active: int
+    counts: dict[str, int]
+
+
+@dataclass
+class SweepResult:
+    starts: Starts
+    outcome: np.ndarray  # index into OUTCOMES
+    t_end: np.ndarray  # arrival / collision / end time, s
+    x: np.ndarray  # final pose
+    y: np.ndarray
+    theta: np.ndarray
+    position_error_m: np.ndarray
+    heading_error_deg: np.ndarray
+    min_clearance_m: np.ndarray
+    critical_point: np.ndarray  # index into critical_points for stalled starts, −1 otherwise
+    critical_points: list[CriticalPoint]
+    params: SweepParams
+    stall_radius_m: float
+    stall_window_s: float
+    wall_s: float
+    steps: int
+
+    def outcome_names(self) -> list[str]:
+        return [OUTCOMES[k] for k in self.outcome.tolist()]
+
+    def counts(self) -> dict[str, int]:
+        return {name: int(np.count_nonzero(self.outcome == k)) for k, name in enumerate(OUTCOMES)}
+
+
+def stall_defaults(cfg: Config, params: SweepParams) -> tuple[float, float]:
+    x0, x1, y0, y1 = cfg.world.bbox()
+    radius = params.stall_radius_m if params.stall_radius_m is not None else 0.1 * max(x1 - x0, y1 - y0) / 2
+    window = params.stall_window_s if params.stall_window_s is not None else 0.25 * params.duration_s
+    return radius, window
+
+
+def spurious_critical_points(cfg: Config) -> list[CriticalPoint]:
+    """φ's critical points other than the goal, found as ``robotd check`` finds them."""
+    pot = cfg.world.potential(cfg.goal, cfg.kappa, cfg.lam, cfg.rho0)
+    return [c for c in critical_points(pot, cfg.world, (cfg.goal.x, cfg.goal.y)) if not c.is_goal]
+
+
+def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
+              progress: Callable[[Progress], None] | None = None,
+              cps: list[CriticalPoint] | None = None) -> SweepResult:
+    wall0 = time.perf_counter()
+    world, goal, dt = cfg.world, cfg.goal, params.dt
+    ctl = BatchController(BatchField(cfg.reference_field()), cfg.controller)
+    plant = make_plant(params.plant)
+    clearance = BatchClearance(world)
+    lim = params.limits
+    cps = spurious_critical_points(cfg) if cps is None else cps
+    stall_r, stall_w = stall_defaults(cfg, params)
+    cpx = np.array([c.x for c in cps]).reshape(-1, 1)
+    cpy = np.array([c.y for c in cps]).reshape(-1, 1)
+
+    n = len(starts)
+    out = {k: np.zeros(n) for k in ("t", "x", "y", "th", "minc")}
+    outcome = np.full(n, TIMEOUT, np.int8)
+    cp_of = np.full(n, -1, np.int32)
+    counts = dict.fromkeys(OUTCOMES, 0)
+
+    # the batch: robots still moving, and where each one is in the result arrays
+    idx = np.arange(n)
+    x, y, th = starts.x.astype(float), starts.y.astype(float), starts.theta
+    pv, pw = np.zeros(n), np.zeros(n)
+    minc = clearance(x, y)
+    near_cp = np.full(n, -1, np.int32)  # critical point within the stall radius, −1 none
+    near_since = np.zeros(n)
+
+    def finish(mask: np.ndarray, t: float | np.ndarray, kind: int | np.ndarray) -> None:
+        j = idx[mask]
+        out["t"][j], out["x"][j], out["y"][j], out["th"][j] = t, x[mask], y[mask], th[mask]
+        out["minc"][j] = minc[mask]
+        outcome[j] = kind
+
+    steps = int(round(params.duration_s / dt))
+    i = 0
+    for i in range(steps + 1):
+        t = i * dt
+        if idx.size == 0:
+            break
+        cmd = ctl.compute(x, y, th, t)
+        done = cmd.arrived
+        v, w = cmd.v, cmd.omega
+        if done.any():
+            finish(done, t, ARRIVED)
+            counts["arrived"] += int(done.sum())
+            keep = np.flatnonzero(~done)
+            idx, x, y, th, pv, pw, minc = idx[keep], x[keep], y[keep], th[keep], pv[keep], pw[keep], minc[keep]
+            near_cp, near_since = near_cp[keep], near_since[keep]
+            v, w = cmd.v[keep], cmd.omega[keep]
+            ctl.keep(keep)
+            plant.keep(keep)
+        if i == steps or idx.size == 0:
+            break
+        if lim is not None:
+            v, w = apply_limits(lim, v, w, pv, pw, dt)
+            pv, pw = v, w
+        x, y, th = plant.step(x, y, th, v, w, dt)
+        c = clearance(x, y)
+        minc = np.minimum(minc, c)
+        if cps:
+            d2 = (x - cpx) ** 2 + (y - cpy) ** 2
+            k = np.argmin(d2, axis=0)
+            within = d2[k, np.arange(k.size)] <= stall_r * stall_r
+            k = np.where(within, k, -1).astype(np.int32)
+            near_since = np.where(k != near_cp, (i + 1) * dt, near_since)
+            near_cp = k
+        hit = c <= 0.0
+        if hit.any():
+            finish(hit, (i + 1) * dt, COLLIDED)
+            counts["collided"] += int(hit.sum())
+            keep = np.flatnonzero(~hit)
+            idx, x, y, th, pv, pw, minc = idx[keep], x[keep], y[keep], th[keep], pv[keep], pw[keep], minc[keep]
+            near_cp, near_since = near_cp[keep], near_since[keep]
+            ctl.keep(keep)
+            plant.keep(keep)
+        if progress is not None:
+            progress(Progress((i + 1) * dt, params.duration_s, int(idx.size), counts))
+    if idx.size:
+        # the rest ran out of time: stalled if they stayed by a critical point through the window
+        t_end = i * dt
+        stalled = (near_cp >= 0) & (t_end - near_since >= stall_w - 1e-9)
+        finish(np.ones(idx.size, bool), t_end, np.where(stalled, STALLED, TIMEOUT))
+        cp_of[idx[stalled]] = near_cp[stalled]
+        counts["stalled"] += int(stalled.sum())
+        counts["timeout"] += int((~stalled).sum())
+        if progress is not None:
+            progress(Progress(t_end, params.duration_s, 0, counts))
+
+    pe = np.hypot(out["x"] - goal.x, out["y"] - goal.y)
+    he = np.abs(np.degrees(wrap(out["th"] - goal.theta)))
+    return SweepResult(starts, outcome, out["t"], out["x"], out["y"], out["th"], pe, he, out["minc"], cp_of, cps,
+                       params, stall_r, stall_w, time.perf_counter() - wall0, steps)
+
+
+def _pct(a: np.ndarray) -> dict[str, float] | None:
+    if a.size == 0:
+        return None
+    p = np.percentile(a, [50, 90, 99])
+    return {"p50": float(p[0]), "p90": float(p[1]), "p99": float(p[2]), "max": float(a.max())}
+
+
+def start_dict(r: SweepResult, j: int) -> dict:
+    s = r.starts
+    return {"x": float(s.x[j]), "y": float(s.y[j]), "theta_deg": float(s.theta_deg[j])}
+
+
+def start_arg(r: SweepResult, j: int) -> str:
+    """X,Y,THETA_DEG for `robotd sim --start`, every float in its shortest exact form."""
+    d = start_dict(r, j)
+    return f"{d['x']!r},{d['y']!r},{d['theta_deg']!r}"
+
+
+def worst_starts(r: SweepResult, k: int = 10) -> list[int]:
+    """Collisions first (smallest clearance), then stalls, timeouts, then the slowest arrivals."""
+    order = np.lexsort((-r.t_end, r.min_clearance_m, -np.choose(r.outcome, [0, 3, 2, 1])))
+    return order[:k].tolist()
+
+
+def summary(r: SweepResult, config_path: str) -> dict:
+    arrived = r.outcome == ARRIVED
+    worst = []
+    for j in worst_starts(r):
+        cp = int(r.critical_point[j])
+        worst.append({
+            "index": j, "outcome": OUTCOMES[int(r.outcome[j])], "start": start_dict(r, j),
+            "duration_s": float(r.t_end[j]), "min_clearance_m": float(r.min_clearance_m[j]),
+            "final_pose": {"x": float(r.x[j]), "y": float(r.y[j]), "theta_deg": math.degrees(float(r.theta[j]))},
+            "critical_point": None if cp < 0 else {"x": r.critical_points[cp].x, "y": r.critical_points[cp].y,
+                                                   "kind": r.critical_points[cp].kind},
+            "rerun": f"robotd sim {config_path} --start {start_arg(r, j)}",
+        })
+    stalls: dict[int, int] = {}
+    for cp in r.critical_point[r.critical_point >= 0].tolist():
+        stalls[cp] = stalls.get(cp, 0) + 1
+    p = r.params
+    return {
+        "starts": len(r.starts),
+        "counts": r.counts(),
+        "arrival_time_s": _pct(r.t_end[arrived]),
+        "heading_error_deg": _pct(r.heading_error_deg[arrived]),
+        "position_error_m": _pct(r.position_error_m[arrived]),
+        "min_clearance_m": {"min": float(r.min_clearance_m.min()), "p1": float(np.percentile(r.min_clearance_m, 1)),
+                            "p50": float(np.percentile(r.min_clearance_m, 50))} if len(r.starts) else None,
+        "critical_points": [{"x": c.x, "y": c.y, "kind": c.kind, "stalled": stalls.get(k, 0)}
+                            for k, c in enumerate(r.critical_points)],
+        "worst": worst,
+        "settings": {"dt": p.dt, "duration_s": p.duration_s, "limits": p.limits is not None, "plant": p.plant,
+                     "stall_radius_m": r.stall_radius_m, "stall_window_s": r.stall_window_s},
+        "wall_s": r.wall_s,
+    }
+
+
+CSV_HEADER = ("index,position,x0,y0,theta0_deg,outcome,t_end_s,x,y,theta_deg,position_error_m,heading_error_deg,"
+              "min_clearance_m,critical_x,critical_y")
+
+
+def write_csv(r: SweepResult, path: str) -> None:
+    s = r.starts
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(CSV_HEADER + "\n")
+        th_deg = np.degrees(r.theta)
+        for j in range(len(s)):
+            cp = int(r.critical_point[j])
+            cpxy = f"{r.critical_points[cp].x:.6g},{r.critical_points[cp].y:.6g}" if cp >= 0 else ","
+            fh.write(f"{j},{int(s.position[j])},{float(s.x[j])!r},{float(s.y[j])!r},{float(s.theta_deg[j])!r},"
+                     f"{OUTCOMES[int(r.outcome[j])]},{r.t_end[j]:.6g},{r.x[j]:.9g},{r.y[j]:.9g},{th_deg[j]:.9g},"
+                     f"{r.position_error_m[j]:.6g},{r.heading_error_deg[j]:.6g},{r.min_clearance_m[j]:.6g},{cpxy}\n")

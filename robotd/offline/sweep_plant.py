@@ -1,0 +1,54 @@
+"""Plants for the sweep: what a batch of commands does to a batch of robots in one period.
+
+``ideal`` is the exact unicycle of ``robotd sim`` (robotd/plant/unicycle.py), vectorised.
+A new plant (the hardware-like one: actuator lag, skid slip) is a class with the same two
+methods registered in :data:`PLANTS`; it may keep per-robot state, and drops the robots that
+leave the batch in :meth:`keep`.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from robotd.control.batch_angles import wrap
+
+
+class BatchPlant(Protocol):
+    def step(self, x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray,
+             dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+    def keep(self, idx: np.ndarray) -> None: ...
+
+
+class IdealUnicycle:
+    """``unicycle_step`` for every robot: the exact integral with (v, ω) held over dt."""
+
+    def step(self, x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray,
+             dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        straight = np.abs(w) < 1e-9  # second-order expansion avoids the 0/0 of the arc formula
+        th2 = th + w * dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = v / w
+            xa = x + r * (np.sin(th2) - np.sin(th))
+            ya = y - r * (np.cos(th2) - np.cos(th))
+        if straight.any():
+            hm = th + 0.5 * w * dt
+            xa = np.where(straight, x + v * dt * np.cos(hm), xa)
+            ya = np.where(straight, y + v * dt * np.sin(hm), ya)
+        return xa, ya, wrap(th2)
+
+    def keep(self, idx: np.ndarray) -> None:
+        pass
+
+
+PLANTS: dict[str, type] = {"ideal": IdealUnicycle}
+PLANNED = {"hardware": "the hardware-like plant (actuator lag, skid slip) is not available in the sweep yet"}
+
+
+def make_plant(name: str) -> BatchPlant:
+    """The plant called ``name``; KeyError with the reason for one that is not there."""
+    if name in PLANTS:
+        return PLANTS[name]()
+    raise KeyError(PLANNED.get(name, f"unknown plant {name!r}; choose from {', '.join(PLANTS)}"))
