@@ -26,6 +26,9 @@ def sim(
     out_dir: Annotated[Path, typer.Option(help="Where the CSV trajectory and PNG figure go.")] = Path("logs"),
     plot: Annotated[bool, typer.Option(help="Write the PNG figure.")] = True,
     as_json: JsonOpt = False,
+    start: Annotated[str | None, typer.Option(
+        help="Start pose X,Y,THETA_DEG instead of the config's (e.g. one of `robotd sweep`'s worst starts).",
+        show_default=False)] = None,
 ) -> None:
     """Simulate the configured mission on an ideal unicycle, as fast as possible.
 
@@ -36,8 +39,10 @@ def sim(
     from robotd.offline.sim import simulate
 
     cfg = load_config(config)
+    if start is not None:
+        cfg = with_start(cfg, start)
     if cfg.start is None:
-        raise fail(f"{config}: start: missing (required by `robotd sim`)")
+        raise fail(f"{config}: start: missing (required by `robotd sim`; or give --start X,Y,THETA_DEG)")
     from robotd.runtime.assemble import log_metadata
     from robotd.telemetry.bus import key
     from robotd.telemetry.recorder import McapLog
@@ -134,3 +139,199 @@ def field(
     fig = plotting.field_figure(cfg.world, cfg.reference_field(), cfg.goal, grid, title=Path(config).name)
     plotting.save(fig, str(out))
     typer.echo(str(out))
+
+
+# --- `sim --start` and `sweep` (basin of attraction) --------------------------------------
+
+def parse_start(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise fail(f"--start: expected X,Y,THETA_DEG (e.g. 0.5,0.7,-90), got {text!r}") from None
+    return x, y, th
+
+
+def with_start(cfg, text: str):  # noqa: ANN001, ANN201 — Config in, Config out
+    """The config with its start replaced by ``--start``, checked as a configured start is."""
+    from dataclasses import replace
+
+    from robotd.control.world import Pose
+
+    x, y, th = parse_start(text)
+    pose = Pose.from_deg(x, y, th)
+    probs = cfg.world.problems({"start": pose})
+    if probs:
+        where, what = probs[0]
+        what = what if where == "start" else f"{where} {what}"
+        raise fail(f"--start: {what}; give a start in free space")
+    return replace(cfg, start=pose)
+
+
+def parse_grid(text: str) -> tuple[int, int]:
+    try:
+        nx, ny = (int(v) for v in text.split(","))
+    except ValueError:
+        nx = ny = 0
+    if nx < 2 or ny < 2:
+        raise fail(f"--grid: expected NX,NY, both at least 2 (e.g. 60,45), got {text!r}")
+    return nx, ny
+
+
+class SweepProgress:
+    """A progress bar on stderr (rich, on a terminal); a plain line every few seconds otherwise."""
+
+    def __init__(self, enabled: bool, total_s: float):
+        import sys
+        import time
+
+        self.enabled, self.total = enabled, total_s
+        self.tty = sys.stderr.isatty()
+        self.clock = time.monotonic
+        self.next = 0.0
+        self.bar = None
+        if enabled and self.tty:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.bar = Progress(TextColumn("sweep"), BarColumn(), TextColumn("{task.fields[line]}"),
+                                TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+            self.task = self.bar.add_task("sweep", total=total_s, line="")
+            self.bar.start()
+
+    def __call__(self, p) -> None:  # noqa: ANN001 — robotd.offline.sweep.Progress
+        if not self.enabled:
+            return
+        c = p.counts
+        line = (f"t={p.t:6.2f}/{p.duration_s:g} s simulated  moving {p.active}  arrived {c['arrived']}  "
+                f"collided {c['collided']}  stalled {c['stalled']}  timeout {c['timeout']}")
+        if self.bar is not None:
+            self.bar.update(self.task, completed=p.t, line=line)
+            return
+        now = self.clock()
+        if now >= self.next or p.active == 0:
+            self.next = now + 2.0
+            typer.echo("robotd sweep: " + line, err=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
+
+
+@app.command()
+def sweep(
+    config: ConfigArg,
+    starts: Annotated[int | None, typer.Option(
+        help="Random start positions over the free C-space (seeded; default 1000).", show_default=False)] = None,
+    grid: Annotated[str | None, typer.Option(
+        help="NX,NY: start positions on a grid over the room (its cells in free space) instead.",
+        show_default=False)] = None,
+    headings: Annotated[int, typer.Option(help="Headings per start position.")] = 1,
+    random_headings: Annotated[bool | None, typer.Option(
+        "--random-headings/--even-headings",
+        help="Headings uniform at random, or evenly spaced from 0°. Default: random for --starts, even for --grid.",
+        show_default=False)] = None,
+    plant: Annotated[str, typer.Option(help="Plant: ideal (the exact unicycle of `robotd sim`) or hardware.")]
+    = "ideal",
+    duration: Annotated[float | None, typer.Option(
+        help="Simulated seconds per start (default: the config's sim.duration_s).", show_default=False)] = None,
+    dt: Annotated[float | None, typer.Option(
+        help="Control period, s (default: the config's sim.dt).", show_default=False)] = None,
+    seed: Annotated[int | None, typer.Option(
+        help="Seed of the start sample (default: the config's sim.seed).", show_default=False)] = None,
+    limits: Annotated[bool, typer.Option(help="Apply the config's limits as the daemon's loop does.")] = True,
+    out_dir: Annotated[Path, typer.Option(help="Where the CSV, JSON summary and PNG go.")] = Path("logs"),
+    plot: Annotated[bool, typer.Option(help="Write the PNG figure.")] = True,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Simulate many starts of the configured world at once and classify each one: the
+    basin of attraction of the goal.
+
+    Every start runs `robotd sim`'s closed loop (controller, limits, plant, collision check);
+    each ends arrived, collided, stalled (by one of φ's critical points that `robotd check`
+    lists) or timeout. Writes <out-dir>/sweep-<robot>-<UTC>.csv (one row per start),
+    .json (the summary) and .png (outcome map and histograms). The worst starts come with the
+    `robotd sim --start` line that reruns them.
+    Exit 0 every start arrived, 1 some did not, 2 bad config or usage.
+    """
+    cfg = load_config(config)
+    if starts is not None and grid is not None:
+        raise fail("--starts, --grid: give one of them, not both")
+    if starts is not None and starts < 1:
+        raise fail(f"--starts: expected at least 1, got {starts}")
+    if headings < 1:
+        raise fail(f"--headings: expected at least 1, got {headings}")
+    cells = parse_grid(grid) if grid is not None else None
+    duration = cfg.sim.duration_s if duration is None else duration
+    dt = cfg.sim.dt if dt is None else dt
+    if not duration > 0:
+        raise fail(f"--duration: expected a number of seconds > 0, got {duration:g}")
+    if not 0 < dt <= 0.1:
+        raise fail(f"--dt: expected a period in (0, 0.1] s, got {dt:g}")
+    if round(duration / dt) < 1:
+        raise fail(f"--duration: {duration:g} s is shorter than one period of {dt:g} s; give a longer one")
+    from robotd.offline.sweep import SweepParams, run_sweep, summary, write_csv
+    from robotd.offline.sweep_plant import make_plant
+    from robotd.offline.sweep_starts import make_starts
+
+    try:
+        make_plant(plant)
+    except KeyError as e:
+        raise fail(f"--plant: {e.args[0]}; use --plant ideal") from None
+    ss = make_starts(cfg.world, n=starts, grid=cells, headings=headings, random_headings=random_headings,
+                     seed=cfg.sim.seed if seed is None else seed)
+    if len(ss) == 0:
+        raise fail(f"--grid: no cell centre of the {cells[0]}×{cells[1]} grid lies in free space; use a finer grid")
+    base = out_dir / f"sweep-{cfg.robot_id}-{stamp()}"
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = base.with_suffix(".json")
+        probe.write_text("{}\n", encoding="utf-8")  # fail on an unwritable directory before the work
+    except OSError as e:
+        raise fail(f"--out-dir: cannot write to {out_dir}: {e.strerror}; choose a writable directory") from None
+    params = SweepParams(dt=dt, duration_s=duration, limits=cfg.limits if limits else None, plant=plant)
+    bar = SweepProgress(not quiet, duration)
+    try:
+        res = run_sweep(cfg, ss, params, progress=bar)
+    except KeyboardInterrupt:
+        probe.unlink(missing_ok=True)
+        raise fail("interrupted; nothing written", 130) from None
+    finally:
+        bar.close()
+    out = summary(res, str(config))
+    csv = base.with_suffix(".csv")
+    write_csv(res, str(csv))
+    out["csv"] = str(csv)
+    out["summary_json"] = str(probe)
+    if plot:
+        from robotd.offline import plotting
+        from robotd.offline.sweep_plot import sweep_figure
+
+        png = base.with_suffix(".png")
+        fig = sweep_figure(cfg.world, cfg.goal, res, title=f"{Path(config).name}: {len(ss)} starts × {duration:g} s")
+        plotting.save(fig, str(png))
+        out["figure_png"] = str(png)
+    probe.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+    if as_json:
+        typer.echo(json.dumps(out))
+    else:
+        c = out["counts"]
+        at, he = out["arrival_time_s"], out["heading_error_deg"]
+        lines = [f"{len(ss)} starts × {duration:g} s in {res.wall_s:.2f} s: "
+                 + ", ".join(f"{k} {v}" for k, v in c.items())]
+        if at:
+            lines.append(f"  arrival time   p50 {at['p50']:.2f} s, p90 {at['p90']:.2f} s, max {at['max']:.2f} s")
+            lines.append(f"  heading error  p50 {he['p50']:.2f}°, p90 {he['p90']:.2f}°, max {he['max']:.2f}°")
+        lines.append(f"  min clearance  {out['min_clearance_m']['min']:.4f} m (smallest over all starts)")
+        for cp in out["critical_points"]:
+            lines.append(f"  {cp['kind']:9s} of φ at ({cp['x']:.3f}, {cp['y']:.3f}): {cp['stalled']} starts stalled")
+        bad = [w for w in out["worst"] if w["outcome"] != "arrived"][:5]
+        if bad:
+            lines.append("  worst starts:")
+            lines += [f"    {w['outcome']:8s} {w['rerun']}" for w in bad]
+        lines.append(f"  per start      {csv}\n  summary        {probe}")
+        if plot:
+            lines.append(f"  figure         {out['figure_png']}")
+        typer.echo("\n".join(lines))
+    raise typer.Exit(EXIT_ARRIVED if out["counts"]["arrived"] == out["starts"] else EXIT_NOT_ARRIVED)
