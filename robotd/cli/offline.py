@@ -147,7 +147,7 @@ def parse_start(text: str) -> tuple[float, float, float]:
     try:
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
-        raise fail(f"--start: expected X,Y,THETA_DEG (e.g. 0.5,0.7,-90), got {text!r}") from None
+        raise fail(f"--start: expected X,Y,THETA_DEG, got {text!r}; e.g. --start 0.5,0.7,-90") from None
     return x, y, th
 
 
@@ -173,7 +173,7 @@ def parse_grid(text: str) -> tuple[int, int]:
     except ValueError:
         nx = ny = 0
     if nx < 2 or ny < 2:
-        raise fail(f"--grid: expected NX,NY, both at least 2 (e.g. 60,45), got {text!r}")
+        raise fail(f"--grid: expected NX,NY, both at least 2, got {text!r}; e.g. --grid 60,45")
     return nx, ny
 
 
@@ -257,18 +257,18 @@ def sweep(
     """
     cfg = load_config(config)
     if starts is not None and grid is not None:
-        raise fail("--starts, --grid: give one of them, not both")
+        raise fail("--starts, --grid: both given; give one of them")
     if starts is not None and starts < 1:
-        raise fail(f"--starts: expected at least 1, got {starts}")
+        raise fail(f"--starts: expected at least 1, got {starts}; e.g. --starts 1000")
     if headings < 1:
-        raise fail(f"--headings: expected at least 1, got {headings}")
+        raise fail(f"--headings: expected at least 1, got {headings}; e.g. --headings 8")
     cells = parse_grid(grid) if grid is not None else None
     duration = cfg.sim.duration_s if duration is None else duration
     dt = cfg.sim.dt if dt is None else dt
     if not duration > 0:
-        raise fail(f"--duration: expected a number of seconds > 0, got {duration:g}")
+        raise fail(f"--duration: expected a number of seconds > 0, got {duration:g}; e.g. --duration 20")
     if not 0 < dt <= 0.1:
-        raise fail(f"--dt: expected a period in (0, 0.1] s, got {dt:g}")
+        raise fail(f"--dt: expected a period in (0, 0.1] s, got {dt:g}; e.g. --dt 0.01")
     if round(duration / dt) < 1:
         raise fail(f"--duration: {duration:g} s is shorter than one period of {dt:g} s; give a longer one")
     from robotd.offline.sweep import SweepParams, run_sweep, summary, write_csv

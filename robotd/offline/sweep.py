@@ -179,8 +179,8 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
         cp_of[idx[stalled]] = near_cp[stalled]
         counts["stalled"] += int(stalled.sum())
         counts["timeout"] += int((~stalled).sum())
-        if progress is not None:
-            progress(Progress(t_end, params.duration_s, 0, counts))
+    if progress is not None:
+        progress(Progress(i * dt, params.duration_s, 0, counts))
 
     pe = np.hypot(out["x"] - goal.x, out["y"] - goal.y)
     he = np.abs(np.degrees(wrap(out["th"] - goal.theta)))

@@ -5,7 +5,9 @@ Circles have a closed form. A superellipse's distance is the scalar code's: the 
 every step, so a table of it on a grid (spacing ``h``) is interpolated bilinearly, and the exact
 polyline distance is computed only for the robots the table puts within ``h`` of a boundary:
 collisions and near misses are decided exactly, larger clearances are within the interpolation
-error (a fraction of a millimetre away from a shape's medial axis).
+error: a fraction of a millimetre, except across a shape's medial axis (the diagonals of a
+rectangular room), where the distance has a kink — there within h/10 or so, at clearances of
+the order of the room's half-width.
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ class BatchClearance:
             d = np.minimum(d, r - e if room else e - r)
         if self.supers:
             s = self._interp(x, y)
-            near = np.flatnonzero(s < self.h)
+            near = np.flatnonzero(s < self.R + self.h)  # clearance below h: decide it exactly
             if near.size:
                 s[near] = self._supers_exact(x[near], y[near])
             d = np.minimum(d, s)

@@ -51,4 +51,4 @@ def make_plant(name: str) -> BatchPlant:
     """The plant called ``name``; KeyError with the reason for one that is not there."""
     if name in PLANTS:
         return PLANTS[name]()
-    raise KeyError(PLANNED.get(name, f"unknown plant {name!r}; choose from {', '.join(PLANTS)}"))
+    raise KeyError(PLANNED.get(name, f"unknown plant {name!r} (there is: {', '.join(PLANTS)})"))
