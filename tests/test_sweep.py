@@ -151,6 +151,32 @@ def test_stalls_at_the_spurious_minimum_check_reports_and_none_with_the_suggeste
     assert res2.counts()["arrived"] > res.counts()["arrived"]
 
 
+def test_stall_needs_the_whole_window_by_the_critical_point():
+    """A robot that reached the spurious minimum's neighbourhood at t_e and stayed: stalled if the
+    run ends at least one window after t_e, timeout if it ends just before."""
+    cfg = loader.load(CLUTTERED)
+    res = run_sweep(cfg, make_starts(cfg.world, n=100, seed=2), SweepParams(duration_s=DURATION))
+    j = int(np.flatnonzero(res.outcome == OUTCOMES.index("stalled"))[0])
+    cp, r = res.critical_points[int(res.critical_point[j])], res.stall_radius_m
+    s = res.starts
+    one = type(s)(s.x[j:j + 1], s.y[j:j + 1], s.theta_deg[j:j + 1], np.zeros(1, int))
+    # when it entered for good, from the scalar loop
+    ctl = cfg.make_controller()
+    x, y, th = float(one.x[0]), float(one.y[0]), float(one.theta[0])
+    prev, t_enter = (0.0, 0.0), None
+    for i in range(int(DURATION / DT)):
+        cmd = ctl.compute(x, y, th, i * DT)
+        prev = cfg.limits.apply(cmd.v, cmd.omega, *prev, DT)
+        x, y, th = unicycle_step(x, y, th, *prev, DT)
+        inside = math.hypot(x - cp.x, y - cp.y) <= r
+        t_enter = None if not inside else (t_enter if t_enter is not None else (i + 1) * DT)
+    assert t_enter is not None and t_enter < DURATION - 4.0
+    window = 3.0
+    for dur, want in ((t_enter + window + 0.05, "stalled"), (t_enter + window - 0.05, "timeout")):
+        got = run_sweep(cfg, one, SweepParams(duration_s=dur, stall_window_s=window), cps=res.critical_points)
+        assert OUTCOMES[int(got.outcome[0])] == want, dur
+
+
 def test_finished_starts_leave_the_batch():
     cfg = loader.load(CONFIGS / "paper-s1.yaml")
     active = []
@@ -215,13 +241,13 @@ def test_sweep_json_csv_figure_and_rerun_with_sim_start(tmp_path):
 
 
 def test_sweep_grid_all_arrive_exit_0_and_quiet(tmp_path):
-    r = robotd("sweep", str(CONFIGS / "paper-s1.yaml"), "--grid", "4,4", "--headings", "2", "--duration", "10",
+    r = robotd("sweep", str(CONFIGS / "paper-s1.yaml"), "--grid", "4,4", "--headings", "3", "--duration", "10",
                "--no-plot", "-q", "--out-dir", str(tmp_path))
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stderr == ""
     rows = list(csv.DictReader(next(tmp_path.glob("sweep-*.csv")).open()))
-    assert {float(row["theta0_deg"]) for row in rows} == {0.0, 180.0}
-    assert len({row["position"] for row in rows}) == len(rows) // 2
+    assert {float(row["theta0_deg"]) for row in rows} == {0.0, 120.0, -120.0}
+    assert len({row["position"] for row in rows}) == len(rows) // 3
 
 
 @pytest.mark.parametrize("args, expect", [

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from robotd.config import loader
-from robotd.control.batch_controller import BatchController
+from robotd.control.batch_controller import BatchController, BatchGuard
 from robotd.control.batch_field import BatchField, potential_derivs
 from robotd.control.batch_jet import BatchJet
 from robotd.control.batch_limits import apply_limits
-from robotd.control.controller import Controller
+from robotd.control.controller import Controller, ReverseGuard
 from robotd.control.field import ReferenceField
 from robotd.control.jet import Jet
 from robotd.control.limits import Limits
@@ -139,12 +139,33 @@ def test_batch_controller_equals_scalar_over_time(hybrid):
         assert flips > 0  # the guard was exercised
 
 
+def test_batch_guard_equals_reverse_guard():
+    """Definition 1 for many robots at once: random in/out sequences with runs longer and
+    shorter than δ, σ compared at every tick."""
+    rng = np.random.default_rng(12)
+    n, dt, delta = 400, 0.01, 0.5
+    start = rng.random(n) < 0.2
+    scal = [ReverseGuard(delta, bool(s)) for s in start]
+    batch = BatchGuard(delta, start)
+    inside = rng.random(n) < 0.5
+    flipped_later = 0
+    for step in range(300):
+        t = step * dt
+        inside = np.where(rng.random(n) < 0.03, ~inside, inside)  # runs of ~0.33 s on average
+        sig = batch.update(t, inside)
+        for k, g in enumerate(scal):
+            assert sig[k] == g.update(t, bool(inside[k])), (k, step)
+        flipped_later = sum(1 for k, g in enumerate(scal) if g.sigma < 0 and not start[k])
+    assert 0 < flipped_later < n - start.sum()
+
+
 def test_batch_limits_equal_scalar_on_every_branch():
     lim = Limits(v_max=0.5, omega_max=3.0, accel_max=1.0, alpha_max=8.0)
     rng = random.Random(9)
     cases = [(rng.uniform(-1, 1), rng.uniform(-6, 6), rng.uniform(-0.6, 0.6), rng.uniform(-4, 4)) for _ in range(3000)]
     # targets of exactly 0 with a previous command that can / cannot reach it in one tick
-    cases += [(0.0, 1.0, 0.3, 0.5), (0.0, 0.0, 0.005, 0.01), (0.2, 0.0, 0.1, 0.5), (0.0, 2.0, 0.001, 1.95)]
+    cases += [(0.0, 1.0, 0.3, 0.5), (0.0, 0.0, 0.005, 0.01), (0.2, 0.0, 0.1, 0.5), (0.0, 2.0, 0.001, 1.95),
+              (0.0, 0.0, 0.3, 0.0), (0.0, 0.0, 0.0, 1.0), (0.0, 0.3, 0.3, 0.3)]
     v, w, pv, pw = (np.array(c) for c in zip(*cases))
     bv, bw = apply_limits(lim, v, w, pv, pw, 0.01)
     branches = set()
