@@ -17,6 +17,22 @@ import numpy as np
 Comp = np.ndarray | float
 
 
+def _mul(a: Comp, b: Comp) -> Comp:
+    """a·b with an exact-zero constant folded: 0·array would cost a pass over the batch to
+    produce zeros (the scalar jet adds those zeros; adding 0.0 changes no bit)."""
+    if (isinstance(a, float) and a == 0.0) or (isinstance(b, float) and b == 0.0):
+        return 0.0
+    return a * b
+
+
+def _add(a: Comp, b: Comp) -> Comp:
+    if isinstance(a, float) and a == 0.0:
+        return b
+    if isinstance(b, float) and b == 0.0:
+        return a
+    return a + b
+
+
 class BatchJet:
     __slots__ = ("v", "x", "y", "xx", "xy", "yy")
 
@@ -30,20 +46,21 @@ class BatchJet:
     def chain(self, f: Comp, d1: Comp, d2: Comp) -> BatchJet:
         """g(self) where g(u) = f, g'(u) = d1, g''(u) = d2."""
         x, y = self.x, self.y
-        return BatchJet(f, d1 * x, d1 * y, d2 * x * x + d1 * self.xx, d2 * x * y + d1 * self.xy,
-                        d2 * y * y + d1 * self.yy)
+        return BatchJet(f, _mul(d1, x), _mul(d1, y), _add(_mul(_mul(d2, x), x), _mul(d1, self.xx)),
+                        _add(_mul(_mul(d2, x), y), _mul(d1, self.xy)), _add(_mul(_mul(d2, y), y), _mul(d1, self.yy)))
 
     def __add__(self, o: BatchJet | float) -> BatchJet:
         if isinstance(o, BatchJet):
-            return BatchJet(self.v + o.v, self.x + o.x, self.y + o.y, self.xx + o.xx, self.xy + o.xy,
-                            self.yy + o.yy)
+            return BatchJet(self.v + o.v, _add(self.x, o.x), _add(self.y, o.y), _add(self.xx, o.xx),
+                            _add(self.xy, o.xy), _add(self.yy, o.yy))
         # a constant shifts the value only: the derivative arrays are shared, not copied
         return BatchJet(self.v + o, self.x, self.y, self.xx, self.xy, self.yy)
 
     __radd__ = __add__
 
     def __neg__(self) -> BatchJet:
-        return BatchJet(-self.v, -self.x, -self.y, -self.xx, -self.xy, -self.yy)
+        return BatchJet(-self.v, _mul(-1.0, self.x), _mul(-1.0, self.y), _mul(-1.0, self.xx), _mul(-1.0, self.xy),
+                        _mul(-1.0, self.yy))
 
     def __sub__(self, o: BatchJet | float) -> BatchJet:
         return self + (-o)
@@ -56,13 +73,14 @@ class BatchJet:
             a, b = self, o
             return BatchJet(
                 a.v * b.v,
-                a.x * b.v + a.v * b.x,
-                a.y * b.v + a.v * b.y,
-                a.xx * b.v + 2.0 * a.x * b.x + a.v * b.xx,
-                a.xy * b.v + a.x * b.y + a.y * b.x + a.v * b.xy,
-                a.yy * b.v + 2.0 * a.y * b.y + a.v * b.yy,
+                _add(_mul(a.x, b.v), _mul(a.v, b.x)),
+                _add(_mul(a.y, b.v), _mul(a.v, b.y)),
+                _add(_add(_mul(a.xx, b.v), _mul(_mul(2.0, a.x), b.x)), _mul(a.v, b.xx)),
+                _add(_add(_add(_mul(a.xy, b.v), _mul(a.x, b.y)), _mul(a.y, b.x)), _mul(a.v, b.xy)),
+                _add(_add(_mul(a.yy, b.v), _mul(_mul(2.0, a.y), b.y)), _mul(a.v, b.yy)),
             )
-        return BatchJet(self.v * o, self.x * o, self.y * o, self.xx * o, self.xy * o, self.yy * o)
+        return BatchJet(self.v * o, _mul(self.x, o), _mul(self.y, o), _mul(self.xx, o), _mul(self.xy, o),
+                        _mul(self.yy, o))
 
     __rmul__ = __mul__
 
