@@ -88,17 +88,17 @@ class BatchController:
             n2 = fx * fx + fy * fy
             ct, st = np.cos(th), np.sin(th)
             # θ̇_d along the motion q̇ = v(cos θ_G, sin θ_G); 0/0 at critical points of F.
-            big = n2 > 1e-18
-            ff = np.where(big, (v / np.where(big, n2, 1.0))
-                          * (fx * (smp.dyx * ct + smp.dyy * st) - fy * (smp.dxx * ct + smp.dxy * st)), 0.0)
+            turn = fx * (smp.dyx * ct + smp.dyy * st) - fy * (smp.dxx * ct + smp.dxy * st)
+            ff = np.where(n2 > 1e-18, (v / n2) * turn, 0.0)
             err = wrap(th - theta_d)
             omega = -p.k2 * err + ff
             aw = np.abs(omega)
-            over = aw > p.omega_max
-            # the same curvature-keeping scale as the scalar controller
-            k = np.where(over, p.omega_max / np.where(over, aw, 1.0), 1.0)
-            v = np.where(over, v * k, v)
-            omega = np.where(over, omega * k, omega)
-        v = np.where(arrived, 0.0, v)
-        omega = np.where(arrived, 0.0, omega)
-        return BatchCommand(v, omega, sigma, np.where(arrived, th, err), arrived)
+            # the same curvature-keeping scale as the scalar controller (×1.0 elsewhere changes no bit)
+            k = np.where(aw > p.omega_max, p.omega_max / aw, 1.0)
+            v = v * k
+            omega = omega * k
+        if arrived.any():
+            v = np.where(arrived, 0.0, v)
+            omega = np.where(arrived, 0.0, omega)
+            err = np.where(arrived, th, err)
+        return BatchCommand(v, omega, sigma, err, arrived)

@@ -60,7 +60,7 @@ def sphere_derivs(P: SphereWorldPotential, x: np.ndarray, y: np.ndarray) -> Deri
     bxy = beta * (sx * sy - txy)
     byy = beta * (sy * sy - tyy + u)
 
-    gk1 = gam ** (k - 1.0)
+    gk1 = gam if k == 2.0 else gam ** (k - 1.0)  # the paper's κ = 2 skips a pow pass
     gk = gk1 * gam
     d = gk + beta
     dgx, dgy = k * gk1 * gx + bx, k * gk1 * gy + by

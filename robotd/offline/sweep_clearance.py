@@ -17,7 +17,7 @@ import numpy as np
 from robotd.control.shapes import Circle, Superellipse
 from robotd.control.world import World
 
-CHUNK = 4096  # points per block of the exact distance (bounds the block at 4096 × 1024 floats)
+CHUNK = 512  # points per block of the exact distance: a few 512 × 1024 temporaries, ~4 MB each
 
 
 def polyline_distance(shape: Superellipse, x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -1,0 +1,112 @@
+"""`robotd sweep` speed: N starts × D simulated seconds at dt, ideal plant, limits on.
+
+    python bench/bench_sweep.py                       # the full targets: 10,000 × 20 s, S1 and lab-s3,
+                                                      # growth over 1k / 10k / 100k, scalar ratio
+    python bench/bench_sweep.py --duration 2 --growth 1000,10000   # short, on a busy machine
+
+Each case runs in its own process, so its peak RSS is its own. For each it prints wall and CPU
+time, the peak RSS, the mean batch size (finished starts leave it), and the scalar closed loop
+(controller + limits + unicycle step + clearance, as `robotd sim` runs it) timed on a sample of
+the same starts and extrapolated to all of them. Targets (issue #13, idle 2-core machine):
+≤ 5 s for S1 and ≤ 15 s for lab-s3 at 10,000 × 20 s, dt = 0.01.
+
+A short run (--duration below 20) is extrapolated to 20 s by the per-step cost of its *full*
+batch — an upper bound, since in a full-length run finished starts leave the batch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = {"S1": ROOT / "configs" / "paper-s1.yaml", "lab-s3": ROOT / "configs" / "lab-s3.yaml"}
+
+
+def one_case(config: str, n: int, duration: float, dt: float, scalar_sample: int) -> dict:
+    from robotd.config import loader
+    from robotd.offline.sweep import SweepParams, run_sweep
+    from robotd.offline.sweep_starts import make_starts
+    from robotd.plant.unicycle import unicycle_step
+
+    cfg = loader.load(config)
+    starts = make_starts(cfg.world, n=n, seed=1)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    active: list[int] = []
+    c0, w0 = time.process_time(), time.perf_counter()
+    res = run_sweep(cfg, starts, SweepParams(dt=dt, duration_s=duration, limits=cfg.limits),
+                    progress=lambda p: active.append(p.active))
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    out = {"config": Path(config).name, "starts": n, "duration_s": duration, "dt": dt, "wall_s": wall, "cpu_s": cpu,
+           "steps": len(active), "mean_batch": sum(active) / max(len(active), 1), "counts": res.counts(),
+           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "rss_before_mb": rss0 / 1024}
+    if scalar_sample:
+        w0 = time.perf_counter()
+        steps_run = 0
+        for j in range(min(scalar_sample, n)):
+            ctl = cfg.make_controller()
+            x, y, th = float(starts.x[j]), float(starts.y[j]), math.radians(float(starts.theta_deg[j]))
+            prev = (0.0, 0.0)
+            for i in range(int(round(duration / dt)) + 1):
+                cmd = ctl.compute(x, y, th, i * dt)
+                steps_run += 1
+                if cmd.arrived:
+                    break
+                prev = cfg.limits.apply(cmd.v, cmd.omega, *prev, dt)
+                x, y, th = unicycle_step(x, y, th, *prev, dt)
+                if cfg.world.clearance(x, y) <= 0.0:
+                    break
+        per_start = (time.perf_counter() - w0) / min(scalar_sample, n)
+        out["scalar_s_per_start"] = per_start
+        out["scalar_extrapolated_s"] = per_start * n
+        out["ratio"] = per_start * n / wall
+    return out
+
+
+def run(config: str, n: int, duration: float, dt: float, scalar_sample: int) -> dict:
+    cmd = [sys.executable, __file__, "--one", config, str(n), str(duration), str(dt), str(scalar_sample)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=3600, check=True)
+    return json.loads(p.stdout)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--one", nargs=5, help=argparse.SUPPRESS)
+    ap.add_argument("--starts", type=int, default=10000)
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--dt", type=float, default=0.01)
+    ap.add_argument("--scalar-sample", type=int, default=50, help="starts timed with the scalar loop")
+    ap.add_argument("--growth", default="1000,10000,100000", help="N values for the growth table (S1 and lab-s3)")
+    args = ap.parse_args()
+    if args.one:
+        c, n, d, dt, s = args.one
+        print(json.dumps(one_case(c, int(n), float(d), float(dt), int(s))))
+        return
+    with open("/proc/loadavg") as fh:
+        print(f"load average at start: {fh.read().split()[:3]} (2 cores; other engineers share them)")
+    full = round(20.0 / args.dt)
+    for name, path in CONFIGS.items():
+        r = run(str(path), args.starts, args.duration, args.dt, args.scalar_sample)
+        per_step = r["wall_s"] / max(r["steps"], 1)
+        est = "" if args.duration >= 20 else f"  → 20 s at this batch: ≤ {per_step * full:.1f} s"
+        print(f"{name:7s} {r['starts']} × {r['duration_s']:g} s: wall {r['wall_s']:.2f} s (CPU {r['cpu_s']:.2f} s), "
+              f"peak RSS {r['peak_rss_mb']:.0f} MB, mean batch {r['mean_batch']:.0f}, {r['counts']}{est}")
+        print(f"        scalar loop {r['scalar_s_per_start'] * 1e3:.1f} ms/start on {args.scalar_sample} starts → "
+              f"{r['scalar_extrapolated_s']:.0f} s for all: sweep is {r['ratio']:.0f}× faster")
+    for name, path in CONFIGS.items():
+        for n in (int(v) for v in args.growth.split(",")):
+            r = run(str(path), n, args.duration, args.dt, 0)
+            print(f"growth {name:7s} N={n:>6}: wall {r['wall_s']:.2f} s, CPU {r['cpu_s']:.2f} s, "
+                  f"{r['cpu_s'] * 1e6 / max(r['steps'] * r['mean_batch'], 1):.3f} µs CPU per start-step (mean batch "
+                  f"{r['mean_batch']:.0f}), peak RSS {r['peak_rss_mb']:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
