@@ -206,10 +206,16 @@ def start_arg(r: SweepResult, j: int) -> str:
     return f"{d['x']!r},{d['y']!r},{d['theta_deg']!r}"
 
 
-def worst_starts(r: SweepResult, k: int = 10) -> list[int]:
-    """Collisions first (smallest clearance), then stalls, timeouts, then the slowest arrivals."""
-    order = np.lexsort((-r.t_end, r.min_clearance_m, -np.choose(r.outcome, [0, 3, 2, 1])))
-    return order[:k].tolist()
+def worst_starts(r: SweepResult, k: int = 5) -> list[int]:
+    """Up to k of each class, worst first: collisions (smallest clearance first), stalls and
+    timeouts (smallest clearance first), then the slowest arrivals."""
+    out: list[int] = []
+    for kind in (COLLIDED, STALLED, TIMEOUT):
+        j = np.flatnonzero(r.outcome == kind)
+        out += j[np.argsort(r.min_clearance_m[j], kind="stable")][:k].tolist()
+    j = np.flatnonzero(r.outcome == ARRIVED)
+    out += j[np.argsort(-r.t_end[j], kind="stable")][:k].tolist()
+    return out
 
 
 def summary(r: SweepResult, config_path: str) -> dict:
