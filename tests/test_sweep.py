@@ -297,3 +297,43 @@ def test_sim_start_replaces_the_configured_start(tmp_path):
     assert r.returncode == 0, r.stderr
     first = Path(json.loads(r.stdout)["trajectory_csv"]).read_text().splitlines()[1].split(",")
     assert [float(v) for v in first[1:4]] == pytest.approx([-0.5, -0.5, math.radians(45)])
+
+
+def test_progress_bar_on_a_terminal(tmp_path):
+    """On a terminal stderr carries a live bar; the run still ends normally with the summary on stdout."""
+    import os
+    import subprocess
+    import threading
+
+    from helpers import CLI
+
+    master, slave = os.openpty()
+    chunks: list[bytes] = []
+
+    def drain() -> None:
+        while True:
+            try:
+                b = os.read(master, 4096)
+            except OSError:  # EIO: the child closed its end
+                return
+            if not b:
+                return
+            chunks.append(b)
+
+    p = subprocess.Popen([*CLI, "sweep", str(CONFIGS / "paper-s1.yaml"), "--starts", "100", "--duration", "3",
+                          "--no-plot", "--out-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=slave, text=True)
+    os.close(slave)
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    try:
+        out, _ = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        reader.join(timeout=10)
+        os.close(master)
+    err = b"".join(chunks).decode(errors="replace")
+    assert p.returncode in (0, 1)
+    assert "sweep" in err and "━" in err and "moving" in err
+    assert out.startswith("100 starts × 3 s")
