@@ -53,7 +53,7 @@ def sweep_figure(world: World, goal: Pose, r: SweepResult, title: str = "") -> F
     for kind, (marker, colour, label) in CP_STYLE.items():
         pts = [c for c in r.critical_points if c.kind == kind]
         if pts:
-            ax.scatter([c.x for c in pts], [c.y for c in pts], s=220, marker=marker, color=colour,
+            ax.scatter([c.x for c in pts], [c.y for c in pts], s=150, marker=marker, color=colour,
                        edgecolors="black", linewidths=0.8, zorder=4, label=label)
     ax.plot([], [], color="r", lw=1.5, label="goal frame (x axis red, y green)")
     ax.legend(loc="upper center", bbox_to_anchor=(0.55, -0.09), ncol=3, fontsize=8, frameon=False)
