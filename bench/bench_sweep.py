@@ -7,8 +7,9 @@
 Each case runs in its own process, so its peak RSS is its own. For each it prints wall and CPU
 time, the peak RSS, the mean batch size (finished starts leave it), and the scalar closed loop
 (controller + limits + unicycle step + clearance, as `robotd sim` runs it) timed on a sample of
-the same starts and extrapolated to all of them. Targets (issue #13, idle 2-core machine):
-≤ 5 s for S1 and ≤ 15 s for lab-s3 at 10,000 × 20 s, dt = 0.01.
+the same starts and extrapolated to all of them — also `simulate` itself (it keeps the
+trajectory) and the `robotd sim --start` command per start (process start, MCAP log included).
+Targets (issue #13, idle 2-core machine): ≤ 5 s for S1 and ≤ 15 s for lab-s3 at 10,000 × 20 s, dt = 0.01.
 
 A short run (--duration below 20) is extrapolated to 20 s by the per-step cost of its *full*
 batch — an upper bound, since in a full-length run finished starts leave the batch.
@@ -22,6 +23,7 @@ import math
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -67,6 +69,24 @@ def one_case(config: str, n: int, duration: float, dt: float, scalar_sample: int
         out["scalar_s_per_start"] = per_start
         out["scalar_extrapolated_s"] = per_start * n
         out["ratio"] = per_start * n / wall
+        # `simulate` itself (trajectory kept, no telemetry), and the `robotd sim` command per start
+        from robotd.control.world import Pose
+        from robotd.offline.sim import simulate
+
+        w0 = time.perf_counter()
+        for j in range(min(scalar_sample, n)):
+            start = Pose(float(starts.x[j]), float(starts.y[j]), math.radians(float(starts.theta_deg[j])))
+            simulate(cfg.world, cfg.goal, start, cfg.make_controller(), dt, duration)
+        out["simulate_ratio"] = (time.perf_counter() - w0) / min(scalar_sample, n) * n / wall
+        w0 = time.perf_counter()
+        k = min(3, n)
+        with tempfile.TemporaryDirectory() as tmp:
+            for j in range(k):
+                start = f"{float(starts.x[j])!r},{float(starts.y[j])!r},{float(starts.theta_deg[j])!r}"
+                subprocess.run([sys.executable, "-m", "robotd.cli", "sim", config, "--start", start, "--no-plot",
+                                "--json", "--out-dir", tmp], capture_output=True, timeout=600)
+        out["cli_s_per_start"] = (time.perf_counter() - w0) / k
+        out["cli_ratio"] = out["cli_s_per_start"] * n / wall
     return out
 
 
@@ -99,7 +119,9 @@ def main() -> None:
         print(f"{name:7s} {r['starts']} × {r['duration_s']:g} s: wall {r['wall_s']:.2f} s (CPU {r['cpu_s']:.2f} s), "
               f"peak RSS {r['peak_rss_mb']:.0f} MB, mean batch {r['mean_batch']:.0f}, {r['counts']}{est}")
         print(f"        scalar loop {r['scalar_s_per_start'] * 1e3:.1f} ms/start on {args.scalar_sample} starts → "
-              f"{r['scalar_extrapolated_s']:.0f} s for all: sweep is {r['ratio']:.0f}× faster")
+              f"{r['scalar_extrapolated_s']:.0f} s for all: sweep is {r['ratio']:.0f}× faster; "
+              f"{r['simulate_ratio']:.0f}× than `simulate`, {r['cli_ratio']:.0f}× than one `robotd sim` per start "
+              f"({r['cli_s_per_start']:.2f} s each)")
     for name, path in CONFIGS.items():
         for n in (int(v) for v in args.growth.split(",")):
             r = run(str(path), n, args.duration, args.dt, 0)

@@ -140,12 +140,19 @@ class BatchField:
         self.potential = field.potential
         self.gx, self.gy, self.gtheta, self.a = field.gx, field.gy, field.gtheta, field.a
         self._c, self._s = math.cos(self.gtheta), math.sin(self.gtheta)
+        # goal heading 0: the rotations are the identity, and skipping them changes no bit
+        # (the scalar code multiplies by 1 and adds products with 0)
+        self._identity = self._c == 1.0 and self._s == 0.0
 
     def to_goal(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dx, dy = x - self.gx, y - self.gy
+        if self._identity:
+            return dx, dy
         return (self._c * dx + self._s * dy, -self._s * dx + self._c * dy)
 
     def to_world(self, qx: np.ndarray, qy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._identity:
+            return self.gx + qx, self.gy + qy
         return (self.gx + self._c * qx - self._s * qy, self.gy + self._s * qx + self._c * qy)
 
     def sample(self, qx: np.ndarray, qy: np.ndarray) -> BatchSample:
@@ -153,11 +160,14 @@ class BatchField:
         wx, wy = self.to_world(qx, qy)
         phi, px, py, pxx, pxy, pyy = potential_derivs(self.potential, wx, wy)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            gx = c * px + s * py
-            gy = -s * px + c * py
-            hxx = c * c * pxx + 2.0 * c * s * pxy + s * s * pyy
-            hyy = s * s * pxx - 2.0 * c * s * pxy + c * c * pyy
-            hxy = (c * c - s * s) * pxy + c * s * (pyy - pxx)
+            if self._identity:
+                gx, gy, hxx, hyy, hxy = px, py, pxx, pyy, pxy
+            else:
+                gx = c * px + s * py
+                gy = -s * px + c * py
+                hxx = c * c * pxx + 2.0 * c * s * pxy + s * s * pyy
+                hyy = s * s * pxx - 2.0 * c * s * pxy + c * c * pyy
+                hxy = (c * c - s * s) * pxy + c * s * (pyy - pxx)
 
             a = self.a
             inside = phi < 1.0

@@ -128,6 +128,10 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
         outcome[j] = kind
 
     steps = int(round(params.duration_s / dt))
+    # The stall rule looks at the last window only: track the critical points from the last
+    # pose at or before its start (a robot already by one then counts from there, which is all
+    # the rule asks of it).
+    track_from = max(0, min(steps - 1, int(math.floor((params.duration_s - stall_w) / dt + 1e-9)) - 1))
     i = 0
     for i in range(steps + 1):
         t = i * dt
@@ -153,7 +157,7 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
         x, y, th = plant.step(x, y, th, v, w, dt)
         c = clearance(x, y)
         minc = np.minimum(minc, c)
-        if cps:
+        if cps and i >= track_from:
             d2 = (x - cpx) ** 2 + (y - cpy) ** 2
             k = np.argmin(d2, axis=0)
             within = d2[k, np.arange(k.size)] <= stall_r * stall_r
