@@ -50,7 +50,7 @@ def one_case(config: str, n: int, duration: float, dt: float, scalar_sample: int
            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "rss_before_mb": rss0 / 1024}
     if scalar_sample:
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         steps_run = 0
         for j in range(min(scalar_sample, n)):
             ctl = cfg.make_controller()
@@ -66,6 +66,7 @@ def one_case(config: str, n: int, duration: float, dt: float, scalar_sample: int
                 if cfg.world.clearance(x, y) <= 0.0:
                     break
         per_start = (time.perf_counter() - w0) / min(scalar_sample, n)
+        out["ratio_cpu"] = (time.process_time() - c0) / min(scalar_sample, n) * n / cpu
         out["scalar_s_per_start"] = per_start
         out["scalar_extrapolated_s"] = per_start * n
         out["ratio"] = per_start * n / wall
@@ -119,7 +120,8 @@ def main() -> None:
         print(f"{name:7s} {r['starts']} × {r['duration_s']:g} s: wall {r['wall_s']:.2f} s (CPU {r['cpu_s']:.2f} s), "
               f"peak RSS {r['peak_rss_mb']:.0f} MB, mean batch {r['mean_batch']:.0f}, {r['counts']}{est}")
         print(f"        scalar loop {r['scalar_s_per_start'] * 1e3:.1f} ms/start on {args.scalar_sample} starts → "
-              f"{r['scalar_extrapolated_s']:.0f} s for all: sweep is {r['ratio']:.0f}× faster; "
+              f"{r['scalar_extrapolated_s']:.0f} s for all: sweep is {r['ratio']:.0f}× faster (CPU time: "
+              f"{r['ratio_cpu']:.0f}×); "
               f"{r['simulate_ratio']:.0f}× than `simulate`, {r['cli_ratio']:.0f}× than one `robotd sim` per start "
               f"({r['cli_s_per_start']:.2f} s each)")
     for name, path in CONFIGS.items():
