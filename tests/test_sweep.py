@@ -337,3 +337,29 @@ def test_progress_bar_on_a_terminal(tmp_path):
     assert p.returncode in (0, 1)
     assert "sweep" in err and "━" in err and "moving" in err
     assert out.startswith("100 starts × 3 s")
+
+
+def test_ctrl_c_exits_130_and_leaves_nothing(tmp_path):
+    import select
+    import signal
+    import subprocess
+
+    from helpers import CLI
+
+    p = subprocess.Popen([*CLI, "sweep", str(CONFIGS / "lab-s3.yaml"), "--starts", "20000", "--duration", "60",
+                          "--out-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # wait for the first progress line: the simulation is running
+        ready, _, _ = select.select([p.stderr], [], [], 120)
+        assert ready, "no progress line within 120 s"
+        assert p.stderr.readline().startswith("robotd sweep: t=")
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130
+    assert err.strip().splitlines()[-1] == "robotd: error: interrupted; nothing written"
+    assert "Traceback" not in err and out == ""
+    assert list(tmp_path.iterdir()) == []

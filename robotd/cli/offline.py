@@ -167,6 +167,48 @@ def with_start(cfg, text: str):  # noqa: ANN001, ANN201 — Config in, Config ou
     return replace(cfg, start=pose)
 
 
+def write_sweep(cfg, config: Path, res, base: Path, plot: bool) -> dict:  # noqa: ANN001 — Config, SweepResult
+    """The CSV, the figure and the summary JSON next to each other; the summary, with their paths."""
+    from robotd.offline.sweep import summary, write_csv
+
+    out = summary(res, str(config))
+    csv = base.with_suffix(".csv")
+    write_csv(res, str(csv))
+    out["csv"] = str(csv)
+    out["summary_json"] = str(base.with_suffix(".json"))
+    if plot:
+        from robotd.offline import plotting
+        from robotd.offline.sweep_plot import sweep_figure
+
+        png = base.with_suffix(".png")
+        title = f"{Path(config).name}: {len(res.starts)} starts × {res.params.duration_s:g} s"
+        plotting.save(sweep_figure(cfg.world, cfg.goal, res, title=title), str(png))
+        out["figure_png"] = str(png)
+    base.with_suffix(".json").write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+    return out
+
+
+def sweep_text(out: dict, wall_s: float, plot: bool) -> str:
+    c, at, he = out["counts"], out["arrival_time_s"], out["heading_error_deg"]
+    lines = [f"{out['starts']} starts × {out['settings']['duration_s']:g} s in {wall_s:.2f} s: "
+             + ", ".join(f"{k} {v}" for k, v in c.items())]
+    if at:
+        lines.append(f"  arrival time   p50 {at['p50']:.2f} s, p90 {at['p90']:.2f} s, max {at['max']:.2f} s")
+        lines.append(f"  heading error  p50 {he['p50']:.2f}°, p90 {he['p90']:.2f}°, max {he['max']:.2f}°")
+    lines.append(f"  min clearance  {out['min_clearance_m']['min']:.4f} m (smallest over all starts)")
+    for cp in out["critical_points"]:
+        lines.append(f"  {cp['kind']:9s} of φ at ({cp['x']:.3f}, {cp['y']:.3f}): {cp['stalled']} starts stalled")
+    bad = [w for kind in ("collided", "stalled", "timeout") for w in out["worst"] if w["outcome"] == kind][:9]
+    bad = [w for k, w in enumerate(bad) if sum(v["outcome"] == w["outcome"] for v in bad[:k]) < 3]
+    if bad:
+        lines.append("  worst starts (all in the summary JSON):")
+        lines += [f"    {w['outcome']:8s} {w['rerun']}" for w in bad]
+    lines.append(f"  per start      {out['csv']}\n  summary        {out['summary_json']}")
+    if plot:
+        lines.append(f"  figure         {out['figure_png']}")
+    return "\n".join(lines)
+
+
 def parse_grid(text: str) -> tuple[int, int]:
     try:
         nx, ny = (int(v) for v in text.split(","))
@@ -271,7 +313,7 @@ def sweep(
         raise fail(f"--dt: expected a period in (0, 0.1] s, got {dt:g}; e.g. --dt 0.01")
     if round(duration / dt) < 1:
         raise fail(f"--duration: {duration:g} s is shorter than one period of {dt:g} s; give a longer one")
-    from robotd.offline.sweep import SweepParams, run_sweep, summary, write_csv
+    from robotd.offline.sweep import SweepParams, run_sweep
     from robotd.offline.sweep_plant import make_plant
     from robotd.offline.sweep_starts import make_starts
 
@@ -293,45 +335,19 @@ def sweep(
     params = SweepParams(dt=dt, duration_s=duration, limits=cfg.limits if limits else None, plant=plant)
     bar = SweepProgress(not quiet, duration)
     try:
-        res = run_sweep(cfg, ss, params, progress=bar)
+        try:
+            res = run_sweep(cfg, ss, params, progress=bar)
+        finally:
+            bar.close()
+        out = write_sweep(cfg, config, res, base, plot)
     except KeyboardInterrupt:
-        probe.unlink(missing_ok=True)
+        for f in out_dir.glob(base.name + ".*"):
+            f.unlink(missing_ok=True)
         raise fail("interrupted; nothing written", 130) from None
-    finally:
-        bar.close()
-    out = summary(res, str(config))
-    csv = base.with_suffix(".csv")
-    write_csv(res, str(csv))
-    out["csv"] = str(csv)
-    out["summary_json"] = str(probe)
-    if plot:
-        from robotd.offline import plotting
-        from robotd.offline.sweep_plot import sweep_figure
-
-        png = base.with_suffix(".png")
-        fig = sweep_figure(cfg.world, cfg.goal, res, title=f"{Path(config).name}: {len(ss)} starts × {duration:g} s")
-        plotting.save(fig, str(png))
-        out["figure_png"] = str(png)
-    probe.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+    except OSError as e:
+        raise fail(f"--out-dir: cannot write to {out_dir}: {e.strerror}; choose a writable directory") from None
     if as_json:
         typer.echo(json.dumps(out))
     else:
-        c = out["counts"]
-        at, he = out["arrival_time_s"], out["heading_error_deg"]
-        lines = [f"{len(ss)} starts × {duration:g} s in {res.wall_s:.2f} s: "
-                 + ", ".join(f"{k} {v}" for k, v in c.items())]
-        if at:
-            lines.append(f"  arrival time   p50 {at['p50']:.2f} s, p90 {at['p90']:.2f} s, max {at['max']:.2f} s")
-            lines.append(f"  heading error  p50 {he['p50']:.2f}°, p90 {he['p90']:.2f}°, max {he['max']:.2f}°")
-        lines.append(f"  min clearance  {out['min_clearance_m']['min']:.4f} m (smallest over all starts)")
-        for cp in out["critical_points"]:
-            lines.append(f"  {cp['kind']:9s} of φ at ({cp['x']:.3f}, {cp['y']:.3f}): {cp['stalled']} starts stalled")
-        bad = [w for w in out["worst"] if w["outcome"] != "arrived"][:5]
-        if bad:
-            lines.append("  worst starts:")
-            lines += [f"    {w['outcome']:8s} {w['rerun']}" for w in bad]
-        lines.append(f"  per start      {csv}\n  summary        {probe}")
-        if plot:
-            lines.append(f"  figure         {out['figure_png']}")
-        typer.echo("\n".join(lines))
+        typer.echo(sweep_text(out, res.wall_s, plot))
     raise typer.Exit(EXIT_ARRIVED if out["counts"]["arrived"] == out["starts"] else EXIT_NOT_ARRIVED)
