@@ -73,9 +73,6 @@ class SweepResult:
     wall_s: float
     steps: int
 
-    def outcome_names(self) -> list[str]:
-        return [OUTCOMES[k] for k in self.outcome.tolist()]
-
     def counts(self) -> dict[str, int]:
         return {name: int(np.count_nonzero(self.outcome == k)) for k, name in enumerate(OUTCOMES)}
 
@@ -91,6 +88,25 @@ def spurious_critical_points(cfg: Config) -> list[CriticalPoint]:
     """φ's critical points other than the goal, found as ``robotd check`` finds them."""
     pot = cfg.world.potential(cfg.goal, cfg.kappa, cfg.lam, cfg.rho0)
     return [c for c in critical_points(pot, cfg.world, (cfg.goal.x, cfg.goal.y)) if not c.is_goal]
+
+
+@dataclass(slots=True)
+class _Batch:
+    """The robots still moving: one array element each, and ``idx``, their rows in the result."""
+
+    idx: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    th: np.ndarray
+    pv: np.ndarray  # the previous (limited) command, for the acceleration limits
+    pw: np.ndarray
+    minc: np.ndarray  # minimum clearance so far
+    near_cp: np.ndarray  # critical point within the stall radius, −1 none
+    near_since: np.ndarray  # since when, s
+
+    def keep(self, keep: np.ndarray) -> None:
+        for name in self.__slots__:
+            setattr(self, name, getattr(self, name)[keep])
 
 
 def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
@@ -112,20 +128,21 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
     outcome = np.full(n, TIMEOUT, np.int8)
     cp_of = np.full(n, -1, np.int32)
     counts = dict.fromkeys(OUTCOMES, 0)
+    x, y = starts.x.astype(float), starts.y.astype(float)
+    b = _Batch(np.arange(n), x, y, starts.theta, np.zeros(n), np.zeros(n), clearance(x, y),
+               np.full(n, -1, np.int32), np.zeros(n))
 
-    # the batch: robots still moving, and where each one is in the result arrays
-    idx = np.arange(n)
-    x, y, th = starts.x.astype(float), starts.y.astype(float), starts.theta
-    pv, pw = np.zeros(n), np.zeros(n)
-    minc = clearance(x, y)
-    near_cp = np.full(n, -1, np.int32)  # critical point within the stall radius, −1 none
-    near_since = np.zeros(n)
-
-    def finish(mask: np.ndarray, t: float | np.ndarray, kind: int | np.ndarray) -> None:
-        j = idx[mask]
-        out["t"][j], out["x"][j], out["y"][j], out["th"][j] = t, x[mask], y[mask], th[mask]
-        out["minc"][j] = minc[mask]
+    def finish(mask: np.ndarray, t: float, kind: int | np.ndarray) -> np.ndarray:
+        """Record the robots in ``mask`` as ended; they leave the batch. Returns who stays."""
+        j = b.idx[mask]
+        out["t"][j], out["x"][j], out["y"][j], out["th"][j] = t, b.x[mask], b.y[mask], b.th[mask]
+        out["minc"][j] = b.minc[mask]
         outcome[j] = kind
+        keep = np.flatnonzero(~mask)
+        b.keep(keep)
+        ctl.keep(keep)
+        plant.keep(keep)
+        return keep
 
     steps = int(round(params.duration_s / dt))
     # The stall rule looks at the last window only: track the critical points from the last
@@ -135,54 +152,43 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
     i = 0
     for i in range(steps + 1):
         t = i * dt
-        if idx.size == 0:
+        if b.idx.size == 0:
             break
-        cmd = ctl.compute(x, y, th, t)
-        done = cmd.arrived
+        cmd = ctl.compute(b.x, b.y, b.th, t)
         v, w = cmd.v, cmd.omega
-        if done.any():
-            finish(done, t, ARRIVED)
-            counts["arrived"] += int(done.sum())
-            keep = np.flatnonzero(~done)
-            idx, x, y, th, pv, pw, minc = idx[keep], x[keep], y[keep], th[keep], pv[keep], pw[keep], minc[keep]
-            near_cp, near_since = near_cp[keep], near_since[keep]
-            v, w = cmd.v[keep], cmd.omega[keep]
-            ctl.keep(keep)
-            plant.keep(keep)
-        if i == steps or idx.size == 0:
+        if cmd.arrived.any():
+            counts["arrived"] += int(cmd.arrived.sum())
+            keep = finish(cmd.arrived, t, ARRIVED)
+            v, w = v[keep], w[keep]
+        if i == steps or b.idx.size == 0:
             break
         if lim is not None:
-            v, w = apply_limits(lim, v, w, pv, pw, dt)
-            pv, pw = v, w
-        x, y, th = plant.step(x, y, th, v, w, dt)
-        c = clearance(x, y)
-        minc = np.minimum(minc, c)
+            v, w = apply_limits(lim, v, w, b.pv, b.pw, dt)
+            b.pv, b.pw = v, w
+        b.x, b.y, b.th = plant.step(b.x, b.y, b.th, v, w, dt)
+        c = clearance(b.x, b.y)
+        b.minc = np.minimum(b.minc, c)
         if cps and i >= track_from:
-            d2 = (x - cpx) ** 2 + (y - cpy) ** 2
+            d2 = (b.x - cpx) ** 2 + (b.y - cpy) ** 2
             k = np.argmin(d2, axis=0)
             within = d2[k, np.arange(k.size)] <= stall_r * stall_r
             k = np.where(within, k, -1).astype(np.int32)
-            near_since = np.where(k != near_cp, (i + 1) * dt, near_since)
-            near_cp = k
+            b.near_since = np.where(k != b.near_cp, (i + 1) * dt, b.near_since)
+            b.near_cp = k
         hit = c <= 0.0
         if hit.any():
-            finish(hit, (i + 1) * dt, COLLIDED)
             counts["collided"] += int(hit.sum())
-            keep = np.flatnonzero(~hit)
-            idx, x, y, th, pv, pw, minc = idx[keep], x[keep], y[keep], th[keep], pv[keep], pw[keep], minc[keep]
-            near_cp, near_since = near_cp[keep], near_since[keep]
-            ctl.keep(keep)
-            plant.keep(keep)
+            finish(hit, (i + 1) * dt, COLLIDED)
         if progress is not None:
-            progress(Progress((i + 1) * dt, params.duration_s, int(idx.size), counts))
-    if idx.size:
+            progress(Progress((i + 1) * dt, params.duration_s, int(b.idx.size), counts))
+    if b.idx.size:
         # the rest ran out of time: stalled if they stayed by a critical point through the window
         t_end = i * dt
-        stalled = (near_cp >= 0) & (t_end - near_since >= stall_w - 1e-9)
-        finish(np.ones(idx.size, bool), t_end, np.where(stalled, STALLED, TIMEOUT))
-        cp_of[idx[stalled]] = near_cp[stalled]
+        stalled = (b.near_cp >= 0) & (t_end - b.near_since >= stall_w - 1e-9)
+        cp_of[b.idx[stalled]] = b.near_cp[stalled]
         counts["stalled"] += int(stalled.sum())
         counts["timeout"] += int((~stalled).sum())
+        finish(np.ones(b.idx.size, bool), t_end, np.where(stalled, STALLED, TIMEOUT))
     if progress is not None:
         progress(Progress(i * dt, params.duration_s, 0, counts))
 
