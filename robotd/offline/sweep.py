@@ -115,7 +115,7 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
     wall0 = time.perf_counter()
     world, goal, dt = cfg.world, cfg.goal, params.dt
     ctl = BatchController(BatchField(cfg.reference_field()), cfg.controller)
-    plant = make_plant(params.plant)
+    plant = make_plant(params.plant, cfg)
     clearance = BatchClearance(world)
     lim = params.limits
     cps = spurious_critical_points(cfg) if cps is None else cps

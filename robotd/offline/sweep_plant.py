@@ -1,17 +1,20 @@
 """Plants for the sweep: what a batch of commands does to a batch of robots in one period.
 
 ``ideal`` is the exact unicycle of ``robotd sim`` (robotd/plant/unicycle.py), vectorised.
-A new plant (the hardware-like one: actuator lag, skid slip) is a class with the same two
-methods registered in :data:`PLANTS`; it may keep per-robot state, and drops the robots that
-leave the batch in :meth:`keep`.
+A new plant (the hardware-like one: actuator lag, skid slip, as robotd/plant/robot.py models
+one robot) is a factory in :data:`PLANTS` that builds it from the config (where its parameters
+live) and returns an object with the two methods of :class:`BatchPlant`; it may keep per-robot
+state (the actual wheel speeds, say) and drops the robots that leave the batch in ``keep``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 
+from robotd.config import Config
 from robotd.control.batch_angles import wrap
 
 
@@ -43,12 +46,12 @@ class IdealUnicycle:
         pass
 
 
-PLANTS: dict[str, type] = {"ideal": IdealUnicycle}
+PLANTS: dict[str, Callable[[Config | None], BatchPlant]] = {"ideal": lambda cfg: IdealUnicycle()}
 PLANNED = {"hardware": "the hardware-like plant (actuator lag, skid slip) is not available in the sweep yet"}
 
 
-def make_plant(name: str) -> BatchPlant:
-    """The plant called ``name``; KeyError with the reason for one that is not there."""
+def make_plant(name: str, cfg: Config | None = None) -> BatchPlant:
+    """The plant called ``name`` for ``cfg``; KeyError with the reason for one that is not there."""
     if name in PLANTS:
-        return PLANTS[name]()
+        return PLANTS[name](cfg)
     raise KeyError(PLANNED.get(name, f"unknown plant {name!r} (there is: {', '.join(PLANTS)})"))
