@@ -380,3 +380,17 @@ def test_ctrl_c_exits_130_and_leaves_nothing(tmp_path):
     assert err.strip().splitlines()[-1] == "robotd: error: interrupted; nothing written"
     assert "Traceback" not in err and out == ""
     assert list(tmp_path.iterdir()) == []
+
+
+def test_grid_with_no_free_cell_is_refused(tmp_path):
+    data = yaml.safe_load((CONFIGS / "paper-s1.yaml").read_text())
+    data["world"]["obstacles"] = [{"center": [sx * 0.5, sy * 0.5], "radius": 0.25} for sx in (-1, 1) for sy in (-1, 1)]
+    data["start"] = {"x": 0.0, "y": 0.5, "theta_deg": 0.0}
+    data["goal"] = {"x": 0.0, "y": 0.0, "theta_deg": 0.0}
+    p = tmp_path / "blocked.yaml"
+    p.write_text(yaml.safe_dump(data))
+    r = robotd("sweep", str(p), "--grid", "2,2", "--out-dir", str(tmp_path / "out"))
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("robotd: error: --grid: no cell centre of the 2×2 grid lies in free space; "
+                                "use a finer grid")
+    assert not (tmp_path / "out").exists()
