@@ -280,7 +280,7 @@ def test_sweep_grid_all_arrive_exit_0_and_quiet(tmp_path):
 def test_sweep_usage_errors_one_line_exit_2(tmp_path, args, expect):
     r = robotd("sweep", str(CONFIGS / "paper-s1.yaml"), *args, "--json", "--out-dir", str(tmp_path))
     assert r.returncode == 2
-    assert r.stdout == ""
+    assert json.loads(r.stdout)["exit_code"] == 2  # --json: one object, even for a refusal
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("robotd: error: ") and expect in lines[0], r.stderr
     assert "; " in lines[0]  # what is wrong; the fix

@@ -111,6 +111,26 @@ def switch(phi: np.ndarray, a: float) -> np.ndarray:
         return np.where(inside, np.exp(a - a / (1.0 - np.where(inside, phi, 0.0)) ** 2), 0.0)
 
 
+def dipole_angle(qx: np.ndarray, qy: np.ndarray, mu: float, rc: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The twin of :func:`robotd.control.field.dipole_angle`: ψ = atan2(m(r)·y, x) with its
+    gradient (0 at q = 0), m(r) = 1 + (μ − 1) r²/(r² + r_c²); μ = 1 is the paper's angle."""
+    r2 = qx * qx + qy * qy
+    if rc > 0.0 and mu != 1.0:
+        e = r2 + rc * rc
+        m = 1.0 + (mu - 1.0) * r2 / e
+        k = 2.0 * (mu - 1.0) * rc * rc / (e * e)  # ∇m = k·q
+        mx, my = k * qx, k * qy
+    else:
+        m, mx, my = mu, 0.0, 0.0
+    Y = m * qy
+    d = qx * qx + Y * Y
+    pos = d > 0.0
+    ds = np.where(pos, d, 1.0)
+    tx = np.where(pos, (qx * qy * mx - Y) / ds, 0.0)
+    ty = np.where(pos, qx * (qy * my + m) / ds, 0.0)
+    return np.arctan2(Y, qx), tx, ty
+
+
 @dataclass(slots=True)
 class BatchSample:
     """The reference field at a batch of goal-frame points (``FieldSample`` as arrays)."""
@@ -139,6 +159,7 @@ class BatchField:
         self.field = field
         self.potential = field.potential
         self.gx, self.gy, self.gtheta, self.a = field.gx, field.gy, field.gtheta, field.a
+        self.dilation, self.dilation_radius = field.dilation, field.dilation_radius
         self._c, self._s = math.cos(self.gtheta), math.sin(self.gtheta)
         # goal heading 0: the rotations are the identity, and skipping them changes no bit
         # (the scalar code multiplies by 1 and adds products with 0)
@@ -176,12 +197,7 @@ class BatchField:
             dsd = sd * (-2.0 * a / one_m**3)  # ds_d/dφ (0 where s_d is)
             sx, sy = dsd * gx, dsd * gy
             sgn = np.where(qy >= 0.0, 1.0, -1.0)
-            th = np.arctan2(qy, qx)
-            r2 = qx * qx + qy * qy
-            pos = r2 > 0.0
-            r2s = np.where(pos, r2, 1.0)
-            tx = np.where(pos, -qy / r2s, 0.0)
-            ty = np.where(pos, qx / r2s, 0.0)
+            th, tx, ty = dipole_angle(qx, qy, self.dilation, self.dilation_radius)
             z = sd * th + math.pi * sgn * (1.0 - sd)
             k = th - math.pi * sgn
             zx = k * sx + sd * tx
