@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import os
 import re
 import sys
@@ -132,12 +133,19 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print exactly one JSON ob
 
 
 
-def parse_goal(text: str) -> tuple[float, float, float]:
+def parse_pose(text: str, option: str = "--goal", example: str = "0.5,0.5,-134.5") -> tuple[float, float, float]:
+    """X,Y,THETA_DEG from the command line; a mistake names ``option``."""
     try:
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
-        raise fail(f"--goal: expected X,Y,THETA_DEG (e.g. 0.5,0.5,-134.5), got {text!r}") from None
+        raise fail(f"{option}: expected X,Y,THETA_DEG, got {text!r}; e.g. {option} {example}") from None
+    if not all(map(math.isfinite, (x, y, th))):
+        raise fail(f"{option}: expected finite numbers, got {text!r}")
     return x, y, th
+
+
+def parse_goal(text: str) -> tuple[float, float, float]:
+    return parse_pose(text, "--goal")
 
 
 class ProgressLine:

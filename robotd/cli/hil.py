@@ -15,7 +15,7 @@ from robotd.cli.common import (
     app,
     fail,
     load_config,
-    parse_goal,
+    parse_pose,
 )
 from robotd.cli.daemon import FoxgloveOpt, with_foxglove
 from robotd.config.schema import ConfigError
@@ -58,7 +58,7 @@ def vicon_emit(
         host, port = parse_hostport(to, "--to")
     except ConfigError as e:
         raise fail(str(e)) from None
-    x, y, th = parse_goal(pose)
+    x, y, th = parse_pose(pose, "--pose")
     if not 0 < rate <= 100_000:
         raise fail(f"--rate: expected a number > 0 and ≤ 100000, got {rate:g}")
     if not 0 <= frame0 < 2**32:

@@ -17,6 +17,7 @@ from robotd.cli.common import (
     fail,
     load_config,
     load_data,
+    parse_pose,
     stamp,
 )
 
@@ -156,11 +157,7 @@ def field(
 # --- `sim --start` and `sweep` (basin of attraction) --------------------------------------
 
 def parse_start(text: str) -> tuple[float, float, float]:
-    try:
-        x, y, th = (float(v) for v in text.split(","))
-    except ValueError:
-        raise fail(f"--start: expected X,Y,THETA_DEG, got {text!r}; e.g. --start 0.5,0.7,-90") from None
-    return x, y, th
+    return parse_pose(text, "--start", "0.5,0.7,-90")
 
 
 def with_start(cfg, text: str):  # noqa: ANN001, ANN201 — Config in, Config out
