@@ -1,0 +1,134 @@
+"""Soak: the whole hardware path (real vicon_udp source, real coroware_serial drive, mock firmware
+on a pty, Vicon emitter on loopback, telemetry with the embedded MCAP recorder) mission after
+mission at 200 Hz, with a fault injected every minute, rotating through: a serial fault (the board
+NAKs a command), a mocap stream cut (0.5 s of dropped frames) and a spike burst (a second of 30 %
+spiked frames).
+
+    python bench/soak.py [--minutes 60] [--fault-every 60] [--warmup 2] [--json]
+
+Reports the process RSS after warm-up and at the end (growth), every fault mission's outcome and
+whether its wheels were stopped, and the worst per-mission p99 lateness. Exit 1 if a target is
+missed: RSS growth ≤ 1 MB after warm-up, every fault stops the wheels (a serial fault ends the
+mission with the wheels stopped; a stream cut holds them and the mission goes on; spikes are
+rejected), p99 lateness per mission ≤ 1 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from robotd import config
+from robotd_adapters.demo import run_demo
+from robotd_adapters.vicon_emit import Faults
+
+ROOT = Path(__file__).resolve().parent.parent
+FAULTS = ("serial", "cut", "spikes")
+
+
+def rss_mb() -> float:
+    with open("/proc/self/statm", encoding="ascii") as fh:
+        pages = int(fh.read().split()[1])
+    import resource
+
+    return pages * resource.getpagesize() / 2**20
+
+
+async def mission(cfg, fault: str | None, log_dir: Path) -> dict:
+    faults = Faults()  # mutable: the injector below changes it while the mission runs
+    injected: dict = {}
+
+    def on_ready(fw, loop) -> None:  # noqa: ANN001
+        async def inject() -> None:
+            await asyncio.sleep(1.5)  # into the mission, while the robot is moving
+            injected["t"] = loop.clock.now()
+            if fault == "serial":
+                fw.inject("nak")
+            elif fault == "cut":
+                faults.drop_prob = 1.0
+                await asyncio.sleep(0.5)
+                faults.drop_prob = 0.0
+            elif fault == "spikes":
+                faults.spike_prob = 0.3
+                await asyncio.sleep(1.0)
+                faults.spike_prob = 0.0
+
+        if fault is not None:
+            injected["task"] = asyncio.ensure_future(inject())
+
+    loop, fw, _ = await run_demo(cfg, 19200, faults=faults, on_ready=on_ready, log_dir=log_dir)
+    if "task" in injected:
+        injected["task"].cancel()
+    s = loop.summary()
+    events = [e for _, e in loop.events]
+    return {"fault": fault, "reason": s["reason"], "arrived": s["arrived"], "stopped": s["stopped"],
+            "detail": s.get("detail", ""), "p99_ms": s["loop"]["lateness_p99_ms"],
+            "held": any("stale pose" in e for e in events), "rejected": s["pose"].get("rejected", 0)}
+
+
+def fault_ok(m: dict) -> bool:
+    """Did the fault stop the wheels as designed?"""
+    if m["fault"] == "serial":
+        return m["reason"] == "fault" and m["stopped"]
+    if m["fault"] == "cut":
+        return m["held"] and m["stopped"]
+    if m["fault"] == "spikes":
+        return m["arrived"] and m["stopped"] and m["rejected"] > 0
+    return m["arrived"] and m["stopped"]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--fault-every", type=float, default=60.0, help="seconds between injected faults")
+    ap.add_argument("--warmup", type=float, default=2.0, help="minutes before the RSS baseline is taken")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    cfg = config.load(ROOT / "configs" / "sim.yaml")
+    cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=200.0))
+    t0 = time.monotonic()
+    next_fault, k = t0 + args.fault_every, 0
+    base = None
+    missions: list[dict] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        while time.monotonic() - t0 < 60.0 * args.minutes:
+            fault = None
+            if time.monotonic() >= next_fault:
+                fault, k = FAULTS[k % len(FAULTS)], k + 1
+                next_fault += args.fault_every
+            m = asyncio.run(mission(cfg, fault, Path(tmp)))
+            for f in Path(tmp).glob("*.mcap"):  # keep the disk flat too; the recorder's work is done
+                f.unlink()
+            m["rss_mb"] = rss_mb()
+            m["t_min"] = (time.monotonic() - t0) / 60.0
+            missions.append(m)
+            if base is None and m["t_min"] >= args.warmup:
+                base = m["rss_mb"]
+            if not args.json:
+                print(f"{m['t_min']:6.2f} min  {m['fault'] or '-':7s} {m['reason']:8s} stopped={m['stopped']} "
+                      f"p99={m['p99_ms']:.3f} ms  rss={m['rss_mb']:.1f} MB", file=sys.stderr)
+    faulted = [m for m in missions if m["fault"]]
+    out = {
+        "minutes": args.minutes, "missions": len(missions), "faults": len(faulted),
+        "faults_handled": sum(fault_ok(m) for m in faulted),
+        "clean_missions_arrived": sum(m["arrived"] for m in missions if not m["fault"]),
+        "rss_after_warmup_mb": base, "rss_end_mb": missions[-1]["rss_mb"] if missions else None,
+        "rss_growth_mb": (missions[-1]["rss_mb"] - base) if base is not None else None,
+        "p99_lateness_worst_ms": max((m["p99_ms"] for m in missions), default=0.0),
+        "p99_lateness_median_ms": sorted(m["p99_ms"] for m in missions)[len(missions) // 2] if missions else 0.0,
+        "unhandled": [m for m in faulted if not fault_ok(m)],
+    }
+    print(json.dumps(out, indent=None if args.json else 1))
+    ok = (out["faults_handled"] == out["faults"] and (out["rss_growth_mb"] is None or out["rss_growth_mb"] <= 1.0)
+          and out["p99_lateness_worst_ms"] <= 1.0)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
