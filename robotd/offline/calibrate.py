@@ -1,0 +1,281 @@
+"""`robotd calibrate`: drive a short, bounded test pattern and fit the drive from the mocap poses.
+
+The pattern (straight both ways, turns on the spot both ways) is commanded in (v, ω) through the
+configured drive, so what is measured is the 2×2 map M from commanded to observed body velocities,
+[v_obs, ω_obs]ᵀ = M [v, ω]ᵀ. On a differential drive every wiring of the two channels is a signed
+permutation A of the wheel speeds, and with the true ticks-per-metre t and half-track h
+
+    M = T(u, g) · A · W,   W = t_c [[1, −h_c], [1, h_c]],   T = [[u/2, u/2], [−g/2, g/2]],
+
+u = 1/t, g = 1/(h t): row 0 of M depends on u only, row 1 on g only, so for each of the 8
+wirings the fit is two one-dimensional least squares. The wiring that explains M best, the true
+t and h, and the lag (time lost against a step, from each segment's distance) are the result,
+expressed as corrections of the configured `coroware_serial` section.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robotd.config.loader import Config
+from robotd.config.schema import ConfigError
+from robotd.control.angles import wrap
+from robotd.runtime import adapters
+from robotd.runtime.adapters import AdapterContext, DeviceError, PoseSample
+from robotd.runtime.clock import ScaledClock
+from robotd.runtime.outliers import OutlierGate
+
+
+@dataclass(frozen=True)
+class Pattern:
+    v: float = 0.15  # m/s of the straight segments
+    omega: float = 1.0  # rad/s of the turns
+    segment_s: float = 1.5  # each motion segment
+    rest_s: float = 0.6  # standing still between segments
+    settle_s: float = 0.5  # the start of a segment not used for the steady-state fit
+
+    def segments(self) -> list[tuple[float, float]]:
+        return [(self.v, 0.0), (-self.v, 0.0), (0.0, self.omega), (0.0, -self.omega)]
+
+    @property
+    def reach_m(self) -> float:
+        """How far the pattern takes a robot whose drive does what it is told."""
+        return self.v * self.segment_s
+
+
+@dataclass
+class Segment:
+    cmd: tuple[float, float]
+    t0: float
+    t1: float
+    poses: list[PoseSample] = field(default_factory=list)
+
+    def observed(self, settle: float) -> tuple[float, float] | None:
+        """Steady (v, ω) after ``settle`` s: heading change and the displacement along the heading."""
+        ps = [p for p in self.poses if p.t >= self.t0 + settle]
+        if len(ps) < 5:
+            return None
+        a, b = ps[0], ps[-1]
+        dt = b.t - a.t
+        dth = sum(wrap(q.theta - p.theta) for p, q in itertools.pairwise(ps))
+        mid = a.theta + 0.5 * dth
+        v = ((b.x - a.x) * math.cos(mid) + (b.y - a.y) * math.sin(mid)) / dt
+        return v, dth / dt
+
+    def lag(self, steady: tuple[float, float]) -> float | None:
+        """Time lost against an instant step: segment time − distance / steady speed."""
+        ps = [p for p in self.poses if p.t >= self.t0]
+        if len(ps) < 5:
+            return None
+        a, b = ps[0], ps[-1]
+        if abs(self.cmd[0]) > 0:
+            dist = math.hypot(b.x - a.x, b.y - a.y)
+            speed = abs(steady[0])
+        else:
+            dist = abs(sum(wrap(q.theta - p.theta) for p, q in itertools.pairwise(ps)))
+            speed = abs(steady[1])
+        if speed < 1e-6:
+            return None
+        return (self.t1 - self.t0) - dist / speed
+
+
+WIRINGS = [np.array(m) for m in ([[1, 0], [0, 1]], [[0, 1], [1, 0]], [[-1, 0], [0, 1]], [[1, 0], [0, -1]],
+                                  [[-1, 0], [0, -1]], [[0, -1], [1, 0]], [[0, 1], [-1, 0]], [[0, -1], [-1, 0]])]
+
+
+@dataclass
+class Fit:
+    M: np.ndarray  # commanded → observed (v, ω)
+    wiring: np.ndarray  # A: what the board does to the (left, right) ticks the config computes
+    ticks_per_m: float
+    half_track_m: float
+    residual: float  # relative RMS of the best wiring's fit of M
+    runner_up: float  # the same for the second-best wiring
+    lag_s: float | None
+
+
+def fit_drive(M: np.ndarray, tpm_c: float, half_c: float) -> Fit:
+    W = tpm_c * np.array([[1.0, -half_c], [1.0, half_c]])
+    scale = np.linalg.norm(M) or 1.0
+    scores = []
+    for A in WIRINGS:
+        r0 = np.array([0.5, 0.5]) @ A @ W
+        r1 = np.array([-0.5, 0.5]) @ A @ W
+        # ticks per metre and half-track are positive: a wiring that needs either negative is
+        # the mirror image of another one, not an explanation
+        u = max(0.0, float(M[0] @ r0 / (r0 @ r0)))
+        g = max(0.0, float(M[1] @ r1 / (r1 @ r1)))
+        pred = np.vstack([u * r0, g * r1])
+        scores.append((float(np.linalg.norm(M - pred)) / scale, A, u, g))
+    scores.sort(key=lambda s: s[0])
+    res, A, u, g = scores[0]
+    tpm = 1.0 / u if u > 0 else math.inf
+    half = u / g if g > 0 else math.inf
+    return Fit(M, A, tpm, half, res, scores[1][0], None)
+
+
+def corrected_channels(A: np.ndarray, left_c: int, s1_c: int, s2_c: int) -> tuple[int, int, int]:
+    """The (left_channel, sign_1, sign_2) with which the board's real wiring turns the computed
+    (left, right) back into themselves."""
+
+    def encode(left: int, s1: int, s2: int) -> np.ndarray:  # (L, R) → (c1, c2)
+        P = np.eye(2) if left == 1 else np.array([[0, 1], [1, 0]])
+        return np.diag([s1, s2]) @ P
+
+    board = A @ np.linalg.inv(encode(left_c, s1_c, s2_c))  # what the board does to (c1, c2)
+    for left, s1, s2 in itertools.product((1, 2), (1, -1), (1, -1)):
+        if np.allclose(board @ encode(left, s1, s2), np.eye(2)):
+            return left, s1, s2
+    raise ValueError("wiring is not a signed permutation")
+
+
+class CalibrationError(Exception):
+    """The run was stopped or the fit is too poor to suggest values; the message says why."""
+
+
+async def drive_pattern(cfg: Config, pattern: Pattern, on_step=None) -> list[Segment]:  # noqa: ANN001
+    """Open the configured adapters, drive the pattern, return the poses per segment. The wheels
+    are stopped on a stale pose, on leaving the calibration area or free space, on any fault."""
+    clock = ScaledClock()
+    ctx = AdapterContext(clock=clock, start=cfg.start, seed=cfg.sim.seed, loop_rate_hz=cfg.loop.rate_hz,
+                         shared={})
+    source = adapters.create(adapters.POSE_SOURCES, cfg.adapter_node("pose_source"), ctx)
+    sink = adapters.create(adapters.DRIVE_SINKS, cfg.adapter_node("drive"), ctx)
+    gate = OutlierGate(cfg.outliers) if cfg.outliers is not None else None
+    if gate is not None:  # a source may keep its frame state in step with the gate (as in the loop)
+        gate.on_verdict = getattr(source, "gate_verdict", None)
+    latest: list[PoseSample] = []
+    segments: list[Segment] = []
+    failure: list[str] = []
+
+    async def consume() -> None:
+        async for p in source.poses():
+            q = gate.update(p) if gate is not None else p
+            if q is not None:
+                latest.append(q)
+                if segments and segments[-1].t0 <= q.t <= segments[-1].t1:
+                    segments[-1].poses.append(q)
+
+    await source.open()
+    try:
+        await sink.open()
+    except DeviceError:
+        await source.close()
+        raise
+    task = asyncio.ensure_future(consume())
+    period = 1.0 / 50.0
+    try:
+        t_wait = clock.now()
+        while not latest:
+            if clock.now() - t_wait > cfg.loop.startup_timeout_s:
+                raise CalibrationError(f"no pose within {cfg.loop.startup_timeout_s:g} s: is the robot in the "
+                                       "mocap volume and pose_source right? (`robotd run` says more)")
+            await asyncio.sleep(period)
+        home = latest[-1]
+        need = 2.5 * pattern.reach_m
+        clear = cfg.world.clearance(home.x, home.y)
+        if clear < need:
+            raise CalibrationError(f"the robot at ({home.x:.2f}, {home.y:.2f}) has {clear:.2f} m of free space "
+                                   f"around it; the pattern needs {need:.2f} m: move it to open floor")
+        for cmd in pattern.segments():
+            for v, w, dur in ((*cmd, pattern.segment_s), (0.0, 0.0, pattern.rest_s)):
+                t0 = clock.now()
+                if (v, w) != (0.0, 0.0):
+                    segments.append(Segment((v, w), t0, t0 + dur))
+                while clock.now() - t0 < dur:
+                    p = latest[-1]
+                    if clock.now() - p.t > cfg.loop.pose_timeout_s:
+                        raise CalibrationError(f"stale pose ({1000 * (clock.now() - p.t):.0f} ms old): stopped")
+                    if math.hypot(p.x - home.x, p.y - home.y) > need or cfg.world.clearance(p.x, p.y) <= 0:
+                        raise CalibrationError(f"left the calibration area at ({p.x:.2f}, {p.y:.2f}): stopped — the "
+                                               "drive moves far more than commanded; check wheel_diameter_m first")
+                    if (v, w) == (0.0, 0.0):
+                        await sink.stop()
+                    else:
+                        await sink.send(v, w)
+                    if on_step is not None:
+                        on_step(clock.now())
+                    await asyncio.sleep(period)
+                if segments and segments[-1].cmd == (v, w):
+                    segments[-1].t1 = clock.now()
+    except (CalibrationError, DeviceError):
+        raise
+    except Exception as e:  # noqa: BLE001 — any drive or source fault stops the pattern, reported
+        failure.append(f"{type(e).__name__}: {e}")
+    finally:
+        task.cancel()
+        try:
+            await task
+        except (asyncio.CancelledError, Exception):  # noqa: BLE001
+            pass
+        try:
+            await asyncio.wait_for(sink.stop(), cfg.loop.stop_timeout_s)
+        finally:
+            await sink.close()
+            await source.close()
+    if failure:
+        raise CalibrationError(f"stopped: {failure[0]}")
+    return segments
+
+
+def analyse(segments: list[Segment], pattern: Pattern, kin=None) -> dict:  # noqa: ANN001
+    """Fit M, the wiring and the kinematics; refuse a poor fit. ``kin`` is the configured drive's
+    kinematics (wheel_diameter_m, ticks_per_rev, pid_period_s, track_width_m, track_multiplier,
+    left_channel, sign_1, sign_2, ticks_per_m — the coroware_serial ones), or None for a drive
+    whose geometry robotd does not know: then only M is reported."""
+    rows_cmd, rows_obs, lags = [], [], []
+    for s in segments:
+        obs = s.observed(pattern.settle_s)
+        if obs is None:
+            raise CalibrationError(f"too few poses during the segment commanding {s.cmd}: mocap rate too low?")
+        rows_cmd.append(s.cmd)
+        rows_obs.append(obs)
+    C, O = np.array(rows_cmd), np.array(rows_obs)
+    M = np.linalg.lstsq(C, O, rcond=None)[0].T
+    if np.abs(O).max(axis=0)[0] < 0.2 * pattern.v and np.abs(O).max(axis=0)[1] < 0.2 * pattern.omega:
+        raise CalibrationError("the robot hardly moved: motors off, wheels blocked, or the drive ignores mogo")
+    if kin is None:
+        return {"M": M.tolist(), "note": "a drive without known kinematics: only the (v, ω) map is measured"}
+    half_c = 0.5 * kin.track_width_m * kin.track_multiplier
+    fit = fit_drive(M, kin.ticks_per_m, half_c)
+    pred = C @ M.T
+    rel = float(np.sqrt(np.mean((O - pred) ** 2)) / (np.sqrt(np.mean(O ** 2)) or 1.0))
+    for s, obs in zip(segments, rows_obs):
+        lag = s.lag(obs)
+        if lag is not None:
+            lags.append(lag)
+    left, s1, s2 = corrected_channels(fit.wiring, kin.left_channel, kin.sign_1, kin.sign_2)
+    wheel = kin.ticks_per_rev * kin.pid_period_s / (math.pi * fit.ticks_per_m)
+    mult = 2.0 * fit.half_track_m / kin.track_width_m
+    confident = fit.residual < 0.08 and fit.runner_up > 3 * max(fit.residual, 1e-3) and rel < 0.08
+    out = {
+        "M": M.tolist(), "residual": fit.residual, "runner_up_residual": fit.runner_up, "segment_residual": rel,
+        "lag_s": float(np.median(lags)) if lags else None,
+        "drive": {"wheel_diameter_m": round(wheel, 5), "track_multiplier": round(mult, 4), "left_channel": left,
+                  "sign_1": s1, "sign_2": s2},
+        "configured": {"wheel_diameter_m": kin.wheel_diameter_m, "track_multiplier": kin.track_multiplier,
+                       "left_channel": kin.left_channel, "sign_1": kin.sign_1, "sign_2": kin.sign_2},
+        "metres_per_tick_ratio": kin.ticks_per_m / fit.ticks_per_m,
+        "confident": confident,
+    }
+    if not confident:
+        raise CalibrationError(f"poor fit (wiring residual {fit.residual:.3f}, next wiring {fit.runner_up:.3f}, "
+                               f"segments {rel:.3f}): nothing suggested; check for slip on the floor, a "
+                               "stalled wheel, or mocap noise, and run again")
+    return out
+
+
+def validate_pattern(p: Pattern, cfg: Config) -> None:
+    lim = cfg.limits
+    if not 0 < p.v <= lim.v_max:
+        raise ConfigError("--speed", f"expected 0 < v ≤ limits.v_max = {lim.v_max:g} m/s, got {p.v:g}")
+    if not 0 < p.omega <= lim.omega_max:
+        raise ConfigError("--turn-rate", f"expected 0 < ω ≤ limits.omega_max = {lim.omega_max:g} rad/s, got "
+                                         f"{p.omega:g}")
+    if not 2 * p.settle_s < p.segment_s <= 10:
+        raise ConfigError("--segment", f"expected {2 * p.settle_s:g} < s ≤ 10, got {p.segment_s:g}")

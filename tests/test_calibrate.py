@@ -1,0 +1,82 @@
+"""`robotd calibrate` against `robotd mock-firmware` whose *true* kinematics and wiring differ from
+the config's: the fit must recover the mock's own parameters (the mock's flags are the truth we
+did not compute), and the fitted drive section pasted into the config must make a mission arrive
+on that same board."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+from helpers import robotd
+from test_serial_mock_robot import free_udp_port, mock_robot  # noqa: F401 — fixture
+
+START = "0.1,0.1,5"
+
+
+def cal_config(tmp_path, port: str, udp: int, **drive) -> str:
+    cfg = {"robot": {"id": "cal1"}, "world": {"room": {"center": [0, 0], "radius": 2.0}},
+           "goal": {"x": 0.6, "y": -0.3, "theta_deg": 30},
+           "pose_source": {"type": "vicon_udp", "bind": f"127.0.0.1:{udp}", "object": "cal1"},
+           "drive": {"type": "coroware_serial", "port": port, **drive}, "telemetry": {"enabled": False}}
+    p = tmp_path / "cal.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    return str(p)
+
+
+# (mock flags, the values calibrate must report, given the config's defaults: 0.1 m wheels,
+# multiplier 1.875, left = channel 1, signs +1/−1)
+CASES = {
+    "bigger wheels, less skid": (["--wheel-diameter", "0.12", "--track-multiplier", "1.5"],
+                                 {"wheel_diameter_m": 0.12, "track_multiplier": 1.5, "left_channel": 1,
+                                  "sign_1": 1, "sign_2": -1}),
+    "sides swapped, small wheels": (["--left-channel", "2", "--wheel-diameter", "0.09"],
+                                    {"wheel_diameter_m": 0.09, "track_multiplier": 1.875, "left_channel": 2,
+                                     "sign_1": 1, "sign_2": -1}),
+    "channel 2 not inverted, wide skid": (["--sign-2", "1", "--track-multiplier", "2.2"],
+                                          {"wheel_diameter_m": 0.1, "track_multiplier": 2.2, "left_channel": 1,
+                                           "sign_1": 1, "sign_2": 1}),
+    "both signs flipped": (["--sign-1", "-1", "--sign-2", "1"],
+                           {"wheel_diameter_m": 0.1, "track_multiplier": 1.875, "left_channel": 1,
+                            "sign_1": -1, "sign_2": 1}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_calibrate_recovers_the_mock_boards_kinematics_and_wiring(tmp_path, mock_robot, case):  # noqa: F811
+    flags, truth = CASES[case]
+    udp = free_udp_port()
+    robot = mock_robot("--vicon-to", f"127.0.0.1:{udp}", "--object", "cal1", "--start", START, *flags)
+    r = robotd("calibrate", cal_config(tmp_path, robot.path, udp), "--json", timeout=120)
+    assert r.returncode == 0, (r.stderr, r.stdout)
+    fit = json.loads(r.stdout)
+    assert fit["fitted"] and fit["confident"]
+    d = fit["drive"]
+    for k in ("left_channel", "sign_1", "sign_2"):
+        assert d[k] == truth[k], (k, d)
+    for k in ("wheel_diameter_m", "track_multiplier"):
+        assert abs(d[k] - truth[k]) <= 0.03 * truth[k], (k, d[k], truth[k])
+    assert robot.wait_heard(lambda h: h and h[-1] == "stop", 5)  # the wheels were left stopped
+
+
+def test_the_fitted_section_makes_the_mission_arrive(tmp_path, mock_robot):  # noqa: F811
+    flags = ["--left-channel", "2", "--wheel-diameter", "0.12", "--track-multiplier", "1.5"]
+    udp = free_udp_port()
+    robot = mock_robot("--vicon-to", f"127.0.0.1:{udp}", "--object", "cal1", "--start", START, *flags)
+    cfg = cal_config(tmp_path, robot.path, udp)
+    before = robotd("run", cfg, "--json", "-q", timeout=120)
+    assert json.loads(before.stdout)["reason"] == "fault"  # the motion monitor: wrong wiring
+    r = robotd("calibrate", cfg, "--write", "--json", timeout=120)
+    assert r.returncode == 0, r.stderr
+    after = robotd("run", cfg, "--json", "-q", timeout=120)
+    s = json.loads(after.stdout)
+    assert after.returncode == 0 and s["arrived"] and s["stopped"], (s.get("detail"), after.stderr)
+
+
+def test_a_robot_without_room_is_not_driven(tmp_path, mock_robot):  # noqa: F811
+    udp = free_udp_port()
+    robot = mock_robot("--vicon-to", f"127.0.0.1:{udp}", "--object", "cal1", "--start", "1.8,0,0")
+    r = robotd("calibrate", cal_config(tmp_path, robot.path, udp), timeout=120)
+    assert r.returncode == 1 and "move it to open floor" in r.stderr and "Traceback" not in r.stderr
+    assert not any(c.startswith("mogo") and c != "mogo 1:0 2:0" for c in robot.heard)
