@@ -66,7 +66,8 @@ def test_kinematics_off_by_twenty_percent_are_reported_and_the_wheels_stopped(tm
     assert s["stopped"] and s["min_clearance_m"] > 0
     assert robot.wait_heard(lambda h: h and h[-1] == "stop", 5)
     first = next(i for i, c in enumerate(robot.heard) if c.startswith("mogo"))
-    assert mogo_count(robot.heard[first:]) <= 2.0 * 100 + 5  # see test_motion_monitor: after the ramp
+    # within 1 s of the first command (sim.yaml's limits ramp the speed up within 0.05 s)
+    assert mogo_count(robot.heard[first:]) <= 1.0 * 100 + 5
 
 
 def test_correct_wiring_on_the_hardware_path_never_trips(tmp_path, mock_robot):  # noqa: F811
