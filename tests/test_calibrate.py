@@ -80,3 +80,52 @@ def test_a_robot_without_room_is_not_driven(tmp_path, mock_robot):  # noqa: F811
     r = robotd("calibrate", cal_config(tmp_path, robot.path, udp), timeout=120)
     assert r.returncode == 1 and "move it to open floor" in r.stderr and "Traceback" not in r.stderr
     assert not any(c.startswith("mogo") and c != "mogo 1:0 2:0" for c in robot.heard)
+
+
+def test_mocap_transform_from_two_marked_poses(tmp_path):
+    """The robot (a Vicon emitter standing in for it) is put on two floor marks; the mocap sees it
+    at m₁, m₂ in its own frame. The marks are P = R(30°)·m + (0.5, −0.2): calibrate --mocap must find
+    that transform."""
+    import math
+    import select
+    import subprocess
+
+    from helpers import CLI
+
+    yaw, off = math.radians(30.0), (0.5, -0.2)
+    ms = [(0.3, 0.4), (1.6, -0.2)]
+    marks = [(math.cos(yaw) * x - math.sin(yaw) * y + off[0], math.sin(yaw) * x + math.cos(yaw) * y + off[1])
+             for x, y in ms]
+    udp = free_udp_port()
+    cfg = cal_config(tmp_path, "/dev/null", udp)
+    args = [a for m in marks for a in ("--mocap", f"{m[0]:.6f},{m[1]:.6f}")]
+    cal = subprocess.Popen([*CLI, "calibrate", cfg, *args, "--json"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    emitters = []
+
+    def prompt() -> str:
+        ready, _, _ = select.select([cal.stderr], [], [], 60)
+        assert ready, "no prompt"
+        return cal.stderr.readline()
+
+    try:
+        for x, y in ms:
+            line = prompt()
+            assert "put the robot's centre on the mark" in line, line
+            for e in emitters:  # the robot was carried to the next mark
+                e.terminate()
+                e.wait(10)
+            emitters.append(subprocess.Popen([*CLI, "vicon-emit", "--to", f"127.0.0.1:{udp}", "--object", "cal1",
+                                              "--pose", f"{x},{y},10"], stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.DEVNULL))
+            cal.stdin.write("\n")
+            cal.stdin.flush()
+        out, err = cal.communicate(timeout=60)
+    finally:
+        for p in [cal, *emitters]:
+            if p.poll() is None:
+                p.kill()
+                p.wait(10)
+    assert cal.returncode == 0, err
+    got = json.loads(out)["mocap_to_world"]
+    assert abs(got["yaw_deg"] - 30.0) < 0.1 and abs(got["x"] - off[0]) < 1e-3 and abs(got["y"] - off[1]) < 1e-3, got

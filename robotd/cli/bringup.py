@@ -25,6 +25,9 @@ def calibrate(
     write: Annotated[bool, typer.Option("--write", help="Write the fitted values into CONFIG's drive section "
                                                          "(the old file is kept as CONFIG.bak; comments are lost).")]
     = False,
+    mocap: Annotated[list[str] | None, typer.Option("--mocap", help="X,Y of a floor mark in the world frame; give "
+                                                    "two: finds pose_source.mocap_to_world instead (nothing moves).")]
+    = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Drive a short test pattern with the robot in the mocap volume — straight forwards and
@@ -37,6 +40,8 @@ def calibrate(
     from robotd.offline.calibrate import CalibrationError, Pattern, analyse, drive_pattern, validate_pattern
 
     cfg = load_config(config)
+    if mocap is not None:
+        return _mocap(cfg, config, mocap, write, as_json)
     pattern = Pattern(v=speed, omega=turn_rate, segment_s=segment)
     try:
         validate_pattern(pattern, cfg)
@@ -85,3 +90,42 @@ def calibrate(
                f"{result['runner_up_residual']:.3f}), segment residual {result['segment_residual']:.3f}; "
                f"command-to-motion lag {lag} (monitors.motion.lag_s should be at least this)")
     typer.echo(yaml.safe_dump({"drive": result["drive"]}, sort_keys=False).rstrip())
+
+
+def _mocap(cfg, config: Path, marks_text: list[str], write: bool, as_json: bool) -> None:  # noqa: ANN001
+    import sys
+
+    from robotd.cli.common import parse_pose
+    from robotd.offline.calibrate import CalibrationError, fit_mocap, measure_marks
+
+    if len(marks_text) != 2:
+        raise fail(f"--mocap: give exactly two marks (--mocap X1,Y1 --mocap X2,Y2), got {len(marks_text)}")
+    marks = [parse_pose(m + ",0" if m.count(",") == 1 else m, "--mocap", "1.0,0.5")[:2] for m in marks_text]
+
+    def ask(prompt: str) -> None:
+        typer.echo(prompt, err=True)
+        if not sys.stdin.readline():
+            raise CalibrationError("no answer (standard input closed)")
+
+    try:
+        seen = asyncio.run(measure_marks(cfg, marks, ask))
+        current = dict(cfg.pose_source.get("mocap_to_world") or {})
+        result = fit_mocap(marks, seen, current)
+    except DeviceError as e:
+        raise fail(str(e), 2 if e.usage else EXIT_NOT_ARRIVED) from None
+    except CalibrationError as e:
+        raise fail(f"calibrate --mocap: {e}", EXIT_NOT_ARRIVED) from None
+    result["seen"] = seen
+    if write:
+        data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
+        data.setdefault("pose_source", {})["mocap_to_world"] = result["mocap_to_world"]
+        shutil.copyfile(config, f"{config}.bak")
+        Path(config).write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+        result["written"] = str(config)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    if result["scale_suspect"]:
+        typer.echo(f"# the marks are {result['length_ratio']:.3f}× as far apart as the mocap says: check "
+                   "mocap_to_world.scale (mm → m is 0.001) or the marks", err=True)
+    typer.echo(yaml.safe_dump({"pose_source": {"mocap_to_world": result["mocap_to_world"]}}, sort_keys=False).rstrip())

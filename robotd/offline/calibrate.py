@@ -279,3 +279,77 @@ def validate_pattern(p: Pattern, cfg: Config) -> None:
                                          f"{p.omega:g}")
     if not 2 * p.settle_s < p.segment_s <= 10:
         raise ConfigError("--segment", f"expected {2 * p.settle_s:g} < s ≤ 10, got {p.segment_s:g}")
+
+
+# --- the mocap-to-world transform from two marked poses -------------------------------------
+
+async def measure_marks(cfg: Config, marks: list[tuple[float, float]], ask, seconds: float = 1.0
+                        ) -> list[tuple[float, float]]:  # noqa: ANN001 — ask(prompt) blocks until the user is ready
+    """For each mark: ask the user to put the robot there, then take the median of ``seconds`` of
+    raw poses (as the configured transform gives them) that arrived after the answer. No drive is
+    opened: nothing moves."""
+    clock = ScaledClock()
+    ctx = AdapterContext(clock=clock, start=cfg.start, seed=cfg.sim.seed, loop_rate_hz=cfg.loop.rate_hz, shared={})
+    source = adapters.create(adapters.POSE_SOURCES, cfg.adapter_node("pose_source"), ctx)
+    poses: list[PoseSample] = []
+
+    async def consume() -> None:
+        async for p in source.poses():
+            poses.append(p)
+            del poses[:-2000]
+
+    await source.open()
+    task = asyncio.ensure_future(consume())
+    out = []
+    try:
+        for mx, my in marks:
+            await asyncio.to_thread(ask, f"put the robot's centre on the mark at ({mx:g}, {my:g}) m and press Enter")
+            t0 = clock.now()
+            while clock.now() - t0 < seconds + cfg.loop.startup_timeout_s:
+                await asyncio.sleep(0.05)
+                got = [p for p in poses if p.t >= t0]
+                if got and got[-1].t - got[0].t >= seconds:
+                    break
+            got = [p for p in poses if p.t >= t0]
+            if len(got) < 5:
+                raise CalibrationError(f"no poses while the robot stood on ({mx:g}, {my:g}): is it in the mocap "
+                                       "volume and pose_source right?")
+            out.append((float(np.median([p.x for p in got])), float(np.median([p.y for p in got]))))
+    finally:
+        task.cancel()
+        try:
+            await task
+        except (asyncio.CancelledError, Exception):  # noqa: BLE001
+            pass
+        await source.close()
+    return out
+
+
+def fit_mocap(marks: list[tuple[float, float]], seen: list[tuple[float, float]], current: dict) -> dict:
+    """The mocap_to_world {x, y, yaw_deg, scale} that puts the poses ``seen`` (through the current
+    transform ``current``) on the world ``marks``: p_W = R(yaw)·(scale·p_mocap) + (x, y)."""
+    yaw_c = math.radians(current.get("yaw_deg", 0.0))
+    tx, ty = current.get("x", 0.0), current.get("y", 0.0)
+    c, s = math.cos(yaw_c), math.sin(yaw_c)
+    # undo the current transform: scale·p_mocap
+    m = [(c * (x - tx) + s * (y - ty), -s * (x - tx) + c * (y - ty)) for x, y in seen]
+    (p1, p2), (m1, m2) = marks, m
+    dp = (p2[0] - p1[0], p2[1] - p1[1])
+    dm = (m2[0] - m1[0], m2[1] - m1[1])
+    lp, lm = math.hypot(*dp), math.hypot(*dm)
+    if lp < 0.5:
+        raise CalibrationError(f"the marks are {lp:.2f} m apart; put them at least 0.5 m apart (a metre or more is "
+                               "better: the yaw error is the position noise over that distance)")
+    if lm < 0.2 * lp:
+        raise CalibrationError("the robot did not move between the marks (the two poses seen are "
+                               f"{lm:.3f} m apart): was it moved before pressing Enter?")
+    yaw = math.atan2(dp[1], dp[0]) - math.atan2(dm[1], dm[0])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    mx, my = (m1[0] + m2[0]) / 2, (m1[1] + m2[1]) / 2
+    px, py = (p1[0] + p2[0]) / 2, (p1[1] + p2[1]) / 2
+    x, y = px - (cy * mx - sy * my), py - (sy * mx + cy * my)
+    ratio = lp / lm
+    return {"mocap_to_world": {"x": round(x, 4), "y": round(y, 4),
+                               "yaw_deg": round(math.degrees(math.atan2(sy, cy)), 3),
+                               "scale": current.get("scale", 0.001)},
+            "length_ratio": ratio, "scale_suspect": abs(ratio - 1.0) > 0.02}
