@@ -80,9 +80,9 @@ class StageTelemetry:
         Sorting the whole mission's lateness every second would cost the tick milliseconds late
         in a long mission; a window costs microseconds and says how the loop is doing now."""
         lat = getattr(self.stats, "lateness", None)
-        if not isinstance(lat, list):
+        if lat is None or not hasattr(lat, "since"):
             return None
-        window = sorted(lat[self._window_from:])
+        window = sorted(lat.since(self._window_from))
         self._window_from = len(lat)
         n = len(window)
 
