@@ -10,6 +10,7 @@ import tracemalloc
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from helpers import ROOT
 
 from robotd import config
@@ -32,8 +33,9 @@ def test_quantiles_match_numpy_to_three_digits():
 
 def test_memory_does_not_grow_with_ticks():
     st = LoopStats()
-    for i in range(1000):  # warm up: every bucket the values below will touch exists already
-        st.lateness.add(i * 1e-6)
+    for i in range(2 * Distribution.RECENT):  # warm up: every bucket touched below, and the kept tail, exist
+        st.lateness.add((i % 1000) * 1e-6)
+        st.compute.add(2e-5)
     tracemalloc.start()
     before = tracemalloc.take_snapshot()
     for i in range(200_000):
@@ -66,7 +68,7 @@ def test_window_since_a_mark_is_what_was_added_after_it_within_the_kept_tail():
     d = Distribution()
     for i in range(10):
         d.add(i * 1e-3)
-    assert d.since(7) == [7e-3, 8e-3, 9e-3] and d.since(10) == [] and len(d.since(0)) == 10
+    assert d.since(7) == pytest.approx([7e-3, 8e-3, 9e-3]) and d.since(10) == [] and len(d.since(0)) == 10
     for i in range(Distribution.RECENT + 5):
         d.add(1.0)
     assert len(d.since(0)) == Distribution.RECENT  # bounded: only the tail is kept
