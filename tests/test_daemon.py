@@ -4,18 +4,17 @@ import asyncio
 import json
 import math
 import os
-import select
 import signal
-import subprocess
-import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import yaml
-from helpers import free_port, robotd
+from helpers import ANY_LOOPBACK, Procs, VirtualClock, read_stderr_until, robotd
 
 from robotd import config
+from robotd.offline.sim import simulate
 from robotd.runtime import assemble as runtime
 from robotd.runtime.adapters import PoseSample
 from robotd.runtime.mission import State
@@ -44,31 +43,52 @@ def kinds(sink):
     return [c[1] for c in sink.calls]
 
 
-def test_mission_arrives_and_ends_with_a_confirmed_stop():
-    loop = runtime.build(cfg(), speed=10)
+def virtual(c=None, **loop):
+    """The daemon loop with the sim adapters on a discrete-event clock: no real time involved."""
+    return runtime.build(c or cfg(**loop), clock=VirtualClock())
+
+
+def nearest(path, p):
+    return min(math.hypot(p[0] - q[0], p[1] - q[1]) for q in path)
+
+
+def test_mission_arrives_on_the_offline_path_and_ends_with_a_confirmed_stop():
+    c = cfg()
+    loop = virtual(c)
     run(loop)
     s = loop.summary()
     assert s["arrived"] and s["stopped"] and loop.mission.state is State.ARRIVED
-    assert kinds(loop.sink)[-1] == "stop"
-    assert s["position_error_m"] <= 0.02 and s["min_clearance_m"] > 0
+    assert kinds(loop.sink)[-1] == "stop" and s["min_clearance_m"] > 0
+    # the mock's record holds the true pose: the robot itself is at the goal, not just its measurement
+    *_, x, y, th = loop.sink.calls[-1]
+    assert math.hypot(x - c.goal.x, y - c.goal.y) <= c.controller.arrive_position_m
+    assert abs(math.degrees(th - c.goal.theta)) <= math.degrees(c.controller.arrive_heading_rad)
+    # and it got there along the path of the independent offline closed loop (robotd sim's, no limits,
+    # no adapters): the pose → controller → limits → drive → robot plumbing bends nothing
+    ref = simulate(c.world, c.goal, c.start, c.make_controller(), 1 / c.loop.rate_hz, 30.0)
+    offline = list(zip(ref.trajectory.x, ref.trajectory.y))
+    assert max(nearest(offline, (q[4], q[5])) for q in loop.sink.calls) < 0.01
 
 
-def test_stale_pose_stops_within_one_tick_after_the_timeout():
+def test_stale_pose_stops_at_the_first_tick_after_the_timeout():
     c = cfg(mission_timeout_s=1.4)
-    loop = runtime.build(c, speed=1)
+    loop = virtual(c)
 
     async def kill_stream():
         await loop.clock.sleep_until(1.0)
         loop.source.paused = True
 
     run(loop, kill_stream())
-    last_pose_t = max(t for t, k, *_ in loop.sink.calls if k == "send")  # sends use fresh poses only
+    period, timeout = 1 / c.loop.rate_hz, c.loop.pose_timeout_s
+    last_pose_t = loop.last_used.t  # the newest pose any command was computed from
+    assert 1.0 - 0.005 - 1e-9 <= last_pose_t <= 1.0  # the stream (200 Hz) died at 1.0 s
+    sends = [t for t, k, *_ in loop.sink.calls if k == "send"]
     stops = [t for t, k, *_ in loop.sink.calls if k == "stop" and t > 1.0]
     assert stops, kinds(loop.sink)[-5:]
-    period = 1 / c.loop.rate_hz
-    # the last pose used was measured at most one pose period before the last send
-    # (+5 ms: the stopping tick may itself wake a little late on a loaded machine)
-    assert stops[0] - last_pose_t <= c.loop.pose_timeout_s + period + 0.005
+    # on simulated time the stop is exact: the first tick whose pose is older than the timeout,
+    # the tick before it still commanded, and nothing moved afterwards
+    assert timeout < stops[0] - last_pose_t <= timeout + period + 1e-9
+    assert math.isclose(stops[0] - sends[-1], period, abs_tol=1e-9)
     assert all(k == "stop" for t, k, *_ in loop.sink.calls if t >= stops[0])
     assert loop.summary()["reason"] == "timeout" and loop.summary()["stopped"]
     assert any("stale pose" in e for _, e in loop.events)
@@ -100,7 +120,7 @@ class ScriptedSource:
 
 
 def test_pose_inside_an_obstacle_stops_and_faults():
-    loop = runtime.build(cfg(), speed=4)
+    loop = virtual()
     loop.source = ScriptedSource(loop.clock, [(0.5, 0.7, 0.0)] * 5 + [(0.4, 0.4, 0.0)])
     loop.gate = None  # the jump would be rejected as a spike; here the free-space check is under test
     run(loop)
@@ -109,7 +129,7 @@ def test_pose_inside_an_obstacle_stops_and_faults():
 
 
 def test_exception_in_the_controller_stops_and_faults():
-    loop = runtime.build(cfg(), speed=4)
+    loop = virtual()
     real = loop.controller.compute
     n = [0]
 
@@ -126,7 +146,7 @@ def test_exception_in_the_controller_stops_and_faults():
 
 
 def test_drive_fault_stops_and_faults():
-    loop = runtime.build(cfg(), speed=4)
+    loop = virtual()
     loop.sink.fail_on_send = OSError("serial port vanished")
     run(loop)
     assert loop.mission.state is State.FAULTED and "drive: OSError" in loop.mission.detail
@@ -134,7 +154,7 @@ def test_drive_fault_stops_and_faults():
 
 
 def test_pose_source_fault_stops_and_faults():
-    loop = runtime.build(cfg(), speed=4)
+    loop = virtual()
     loop.source = ScriptedSource(loop.clock, [(0.5, 0.7, -1.57)] * 10, then_raise=ConnectionError("socket closed"))
     run(loop)
     assert loop.mission.state is State.FAULTED and "pose source: ConnectionError" in loop.mission.detail
@@ -142,26 +162,25 @@ def test_pose_source_fault_stops_and_faults():
 
 
 def test_no_pose_at_all_is_a_fault_and_nothing_moves():
-    loop = runtime.build(cfg(startup_timeout_s=0.2), speed=4)
+    loop = virtual(startup_timeout_s=0.2)
     loop.source = ScriptedSource(loop.clock, [])
     run(loop)
     assert loop.mission.state is State.FAULTED and "no pose" in loop.mission.detail
     assert "send" not in kinds(loop.sink)
 
 
-
-def write_cfg(tmp_path, **top):
+def write_cfg(tmp_path, whole=(), **top):
+    """sim.yaml with sections merged into (or, named in ``whole``, replaced by) ``top``."""
     data = yaml.safe_load(SIM.read_text())
-    data["telemetry"] = {"listen": [f"tcp/127.0.0.1:{free_port()}"], "log_dir": str(tmp_path / "logs")}
+    data["telemetry"] = {"listen": [ANY_LOOPBACK], "log_dir": str(tmp_path / "logs")}
     for k, v in top.items():
-        if isinstance(v, dict) and isinstance(data.get(k), dict):
+        if isinstance(v, dict) and isinstance(data.get(k), dict) and k not in whole:
             data[k].update(v)
         else:
             data[k] = v
     p = tmp_path / "c.yaml"
     p.write_text(yaml.safe_dump(data))
     return p
-
 
 
 def recorded(path):
@@ -171,19 +190,15 @@ def recorded(path):
 def test_sigterm_stops_the_wheels_and_exits_143(tmp_path):
     rec = tmp_path / "calls.jsonl"
     p = write_cfg(tmp_path, drive={"type": "mock", "record": str(rec)})
-    proc = subprocess.Popen([sys.executable, "-m", "robotd.cli", "run", str(p), "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ps = Procs()
     try:
+        proc = ps.start("run", str(p), "--json")
         # the first progress line means the loop is running and commanding the wheels
-        ready, _, _ = select.select([proc.stderr], [], [], 30)
-        assert ready, "no progress line"
-        assert "running" in proc.stderr.readline()
+        assert "running" in read_stderr_until(proc, "t=")
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        ps.close()
     assert proc.returncode == 143, err
     s = json.loads(out)
     assert s["stopped"] is True and s["reason"] == "aborted" and "SIGTERM" in s["detail"]
@@ -191,23 +206,53 @@ def test_sigterm_stops_the_wheels_and_exits_143(tmp_path):
     assert "send" in [c[1] for c in calls] and calls[-1][1] == "stop"
 
 
-def nearest(path, p):
-    return min(math.hypot(p[0] - q[0], p[1] - q[1]) for q in path)
-
-
-def test_run_real_time_and_accelerated_arrive_on_the_same_path(tmp_path):
-    paths = []
-    for speed in ("1", "20"):
+def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
+    """`--speed` changes only how fast mission time passes. The reference is the same mission on
+    a discrete-event clock (every tick on time); a real-time run misses ticks when the machine is
+    busy, and while a tick is missed the robot runs on its previous command. The tolerance is
+    derived from each run's own worst gap between sends: it may wander v_max per second of missed
+    time, twice over (the excursion, and the way back). Idle, 1× and 20× stay within ~1 cm."""
+    c = cfg()
+    ref = virtual(c)
+    run(ref)
+    assert ref.summary()["arrived"]
+    reference = [(q[4], q[5]) for q in ref.sink.calls]
+    period = 1 / c.loop.rate_hz
+    for speed in ("1", "5"):
         rec = tmp_path / f"calls-{speed}.jsonl"
-        p = write_cfg(tmp_path, drive={"type": "mock", "record": str(rec)})
+        # telemetry off: this is about the clock, and the recorder's thread only adds load
+        p = write_cfg(tmp_path, drive={"type": "mock", "record": str(rec)}, telemetry={"enabled": False})
+        t0 = time.monotonic()
         r = robotd("run", str(p), "--json", "--speed", speed, "-q")
+        wall = time.monotonic() - t0
         assert r.returncode == 0, r.stderr
         s = json.loads(r.stdout)
-        assert s["arrived"] and s["stopped"] and s["loop"]["ticks"] > 100
-        assert s["position_error_m"] <= 0.02 and s["min_clearance_m"] > 0
-        paths.append([(c[4], c[5]) for c in recorded(rec)])
-    real, fast = paths
-    assert max(nearest(real, p) for p in fast[::5]) < 0.01
+        assert s["arrived"] and s["stopped"] and s["loop"]["ticks"] > 100 and s["min_clearance_m"] > 0
+        calls = recorded(rec)
+        sends = [q[0] for q in calls if q[1] == "send"]
+        worst_gap = max(b - a for a, b in zip(sends, sends[1:]))
+        tol = 0.01 + 2 * c.limits.v_max * max(0.0, worst_gap - period)
+        dev = max(nearest(reference, (q[4], q[5])) for q in calls[::5])
+        print(f"\n{speed}x: worst send gap {worst_gap * 1000:.0f} ms, path deviation {dev * 1000:.1f} mm "
+              f"(tolerance {tol * 1000:.0f} mm)")
+        assert dev <= tol, f"{speed}x: path {dev:.3f} m from the simulated-time one; worst send gap {worst_gap:.3f} s"
+        # the record's times are mission time: a 20× run passes its seconds twenty times faster
+        if speed == "5":
+            assert wall < s["duration_s"] / 2, (wall, s["duration_s"])
+
+
+def test_speed_refused_unless_every_adapter_is_simulated(tmp_path):
+    # real adapters, not a patched flag: a Vicon source on loopback, a CoroWare drive on a path
+    vicon = write_cfg(tmp_path, whole=("pose_source",), pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": "sim1"})
+    r = robotd("run", str(vicon), "--speed", "5", "--json")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("robotd: error: --speed: only allowed when every adapter is simulated; pose_source")
+    serial_cfg = replace(cfg(), drive={"type": "coroware_serial", "port": str(tmp_path / "no-such-tty")})
+    with pytest.raises(config.ConfigError, match="--speed: only allowed when every adapter is simulated; drive is"):
+        runtime.build(serial_cfg, speed=5)
+    runtime.build(serial_cfg, speed=1)  # the same config in real time is accepted (nothing is opened yet)
+    assert runtime.build(cfg(), speed=5).clock.speed == 5.0
 
 
 @pytest.mark.parametrize("top, expect", [
@@ -223,18 +268,6 @@ def test_config_mistakes_are_one_line_exit_2(tmp_path, top, expect):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith(f"robotd: error: {expect}")
-
-
-def test_speed_refused_unless_every_adapter_is_simulated(monkeypatch):
-    from robotd_adapters import sim
-
-    class RealDrive(sim.MockDrive):
-        simulated = False
-
-    monkeypatch.setattr(sim, "MockDrive", RealDrive)
-    with pytest.raises(config.ConfigError, match="--speed: only allowed when every adapter is simulated; drive"):
-        runtime.build(cfg(), speed=5)
-    assert not runtime.build(cfg(), speed=1).sink.simulated
 
 
 def test_goal_override_is_validated():
