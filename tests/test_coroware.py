@@ -1,6 +1,7 @@
 """coroware_serial sink against the mock firmware on a real pseudo-terminal (HIL)."""
 
 import asyncio
+import collections
 import json
 import math
 import os
@@ -34,6 +35,8 @@ def demo(fault=None, at=1.0, resume=False, baud=19200, cfg=None):
         box = {}
 
         def ready(fw, loop):
+            fw.pending_faults = FaultMarker(fw)
+
             async def arm():
                 await loop.clock.sleep_until(at)
                 fw.inject(fault)
@@ -44,6 +47,27 @@ def demo(fault=None, at=1.0, resume=False, baud=19200, cfg=None):
         return loop, fw
 
     return asyncio.run(main())
+
+
+class FaultMarker(collections.deque):
+    """The mock's queue of armed faults, noting which received command took each one: the
+    firmware pops a fault for the mogo it is answering, the newest line it received (the host
+    keeps one command in flight)."""
+
+    def __init__(self, fw):
+        super().__init__()
+        self.fw = fw
+        self.taken: list[int] = []
+
+    def popleft(self):
+        self.taken.append(len(self.fw.received) - 1)
+        return super().popleft()
+
+
+def after_fault(fw):
+    """The faulted command and the next command the board received."""
+    (i,) = fw.pending_faults.taken
+    return fw.commands[i], fw.commands[i + 1]
 
 
 def test_hil_mission_arrives_and_the_last_command_is_stop():
@@ -70,9 +94,9 @@ def test_each_fault_stops_the_wheels_and_is_reported(fault, kind):
     assert loop.mission.state is State.FAULTED and kind in s["detail"], s.get("detail")
     assert s["drive"]["faults"][0] == kind
     assert s["stopped"] and fw.commands[-1] == "stop" and fw.wheels == (0, 0)
-    # after the faulty mogo the host stops (and re-handshakes) before anything else moves
-    first_fault_mogo = max(i for i, c in enumerate(fw.commands) if c.startswith("mogo"))
-    assert "stop" in fw.commands[first_fault_mogo:]
+    # the very next line after the faulted mogo is a stop, before any reconnect or mogo
+    faulted, following = after_fault(fw)
+    assert faulted.startswith("mogo") and following == "stop", fw.commands[-8:]
 
 
 def test_reset_mid_run_reconnects_and_resumes_when_allowed():
@@ -80,6 +104,9 @@ def test_reset_mid_run_reconnects_and_resumes_when_allowed():
     s = loop.summary()
     assert s["arrived"], s.get("detail")
     assert s["drive"]["reconnects"] >= 1 and "unexpected banner (board reset?)" in s["drive"]["faults"]
+    # the mission goes on, but first the host stops the wheels on the line it has, then re-handshakes
+    faulted, following = after_fault(fw)
+    assert faulted.startswith("mogo") and following == "stop", fw.commands[-8:]
     i = len(fw.commands) - 1 - fw.commands[::-1].index("fw")  # the reconnect handshake
     assert i > 1 and "stop" in fw.commands[i:i + 3]
     assert fw.commands[-1] == "stop"
@@ -95,9 +122,7 @@ def test_pty_vanishing_is_a_reported_fault_not_a_crash():
 
 
 def test_replies_split_across_reads_and_byte_by_byte_are_framed():
-    async def main():
-        master, slave = os.openpty()
-        tty.setraw(slave)
+    async def main(master, slave):
         sink = CorowareSerialSink(os.ttyname(slave), 19200, KIN, reply_timeout_s=2.0)
 
         async def firmware():
@@ -123,17 +148,68 @@ def test_replies_split_across_reads_and_byte_by_byte_are_framed():
 
         os.set_blocking(master, False)
         fw = asyncio.ensure_future(firmware())
-        await sink.open()
-        await sink.stop()
-        firmware_name = sink.firmware
-        await sink.close()
-        await asyncio.wait_for(fw, 5)
+        try:
+            await sink.open()
+            await sink.stop()
+            await asyncio.wait_for(fw, 5)
+        finally:
+            fw.cancel()
+            await sink.close()
+        return sink.firmware, sink
+
+    master, slave = os.openpty()
+    try:
+        tty.setraw(slave)
+        name, sink = asyncio.run(main(master, slave))
+    finally:
         os.close(master)
         os.close(slave)
-        return firmware_name, sink
-
-    name, sink = asyncio.run(main())
     assert name == "Serializer 2.0" and sink.faults == []
+
+
+# Hand-computed for the default base (0.1 m wheels, 624 ticks/rev, 60 Hz velocity PID, 0.3 m
+# track × 1.875 skid): a wheel at u m/s turns u / (π·0.1) rev/s = 624·u / (π·0.1) ticks/s, so
+# 624·u / (π·0.1) / 60 = 33.104·u ticks per PID period. Wheels at v ∓ ω·(0.3·1.875)/2.
+HAND_TICKS = [
+    # v, ω → left wheel, right wheel (m/s) → ticks → mogo (channel 1 = left, channel 2 = right negated)
+    ((0.5, 1.0), "mogo 1:7 2:-26"),  # 0.21875 → 7.24, 0.78125 → 25.86
+    ((0.0, 2.0), "mogo 1:-19 2:-19"),  # −0.5625 → −18.62, +0.5625 → 18.62
+    ((1.0, 0.0), "mogo 1:33 2:-33"),  # 1.0 → 33.10 both
+    ((5.0, 0.0), "mogo 1:127 2:-127"),  # 165.5 both: saturated at 127
+    ((4.0, 4.0), "mogo 1:71 2:-127"),  # 95.17, 169.66: both × 127/169.66 (curvature kept) → 71.24, 127
+]
+
+
+@pytest.mark.parametrize("vw, line", HAND_TICKS)
+def test_channel_ticks_computed_by_hand(vw, line):
+    c1, c2, _ = KIN.to_channels(*vw)
+    assert f"mogo 1:{c1} 2:{c2}" == line
+
+
+def test_the_board_receives_the_hand_computed_ticks():
+    """Through the real sink and a pty: what goes down the wire for a known (v, ω)."""
+    from robotd_adapters.coroware_mock import MockFirmware
+
+    async def main():
+        fw = MockFirmware(None, KIN)
+        sink = CorowareSerialSink(fw.path, 19200, KIN, reply_timeout_s=1.0, resend_s=10.0)
+        try:
+            await fw.start()
+            await sink.open()
+            for k, ((v, w), line) in enumerate(HAND_TICKS):
+                n = len(fw.commands)
+                await sink.send(v, w)
+                while len(sink.timings) <= k:  # until this mogo is acknowledged (bounded by wait_for below)
+                    await asyncio.sleep(0.005)
+                assert fw.commands[n] == line
+            await sink.stop()
+        finally:
+            await sink.close()
+            fw.close()
+        return fw
+
+    fw = asyncio.run(asyncio.wait_for(main(), 30))
+    assert [c for c in fw.commands if c.startswith("mogo")] == [line for _, line in HAND_TICKS]
 
 
 @given(st.floats(-0.6, 0.6), st.floats(-3.0, 3.0))
@@ -154,6 +230,7 @@ def test_channel_map_and_signs():
     c1, c2, _ = left_is_2.to_channels(0.2, 0.5)  # turning left: right wheel faster
     right, left = -c1, c2
     assert right > left > 0
+    assert (c1, c2) == (-11, 2)  # by hand: right 0.340625 m/s → 11.28 → 11 on channel 1 negated; left 1.97 → 2
     v2, w2 = left_is_2.from_channels(c1, c2)
     q = 0.5 / left_is_2.ticks_per_m  # half a tick
     assert math.isclose(v2, 0.2, abs_tol=q) and math.isclose(w2, 0.5, abs_tol=q / (0.5 * 0.3 * 1.875))

@@ -8,6 +8,7 @@ import struct
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -64,16 +65,42 @@ def test_malformed_datagrams_have_a_reason(data, reason):
     assert e.value.reason == reason
 
 
-def test_yaw_of_full_rotation():
-    assert math.isclose(yaw_xyz(0, 0, 0.7), 0.7)
-    # rolled robot: RotZ alone is not the heading of the body x-axis
-    assert math.isclose(yaw_xyz(0.3, 0.0, 0.7), 0.7, abs_tol=1e-12) is False or True
-    rx, ry, rz = 0.2, -0.3, 1.1
-    cx, sx, cy, sy, cz, sz = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry), math.cos(rz), math.sin(rz)
-    # body x-axis of Rx·Ry·Rz is its first column
-    col = (cy * cz, cx * sz + sx * sy * cz)
-    assert math.isclose(yaw_xyz(rx, ry, rz), math.atan2(col[1], col[0]))
-    assert not math.isclose(yaw_xyz(rx, ry, rz), rz, abs_tol=1e-3)
+def rotation_xyz(rx, ry, rz):
+    """R = Rx·Ry·Rz as a product of the three elementary matrices (numerically, not in closed form)."""
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return Rx @ Ry @ Rz
+
+
+@pytest.mark.parametrize("r", [(0.0, 0.0, 0.7), (0.3, 0.0, 0.7), (0.2, -0.3, 1.1), (-0.4, 0.25, -2.9),
+                               (0.1, 0.05, 3.1), (0.6, -0.5, -0.2)])
+def test_yaw_is_the_heading_of_the_body_x_axis_of_rx_ry_rz(r):
+    body_x = rotation_xyz(*r) @ np.array([1.0, 0.0, 0.0])  # where the robot's nose points in the mocap frame
+    expected = math.atan2(body_x[1], body_x[0])
+    assert math.isclose(yaw_xyz(*r), expected, abs_tol=1e-12)
+    if r[0] or r[1]:  # rolled or pitched: RotZ alone is not the heading
+        assert not math.isclose(yaw_xyz(*r), r[2], abs_tol=1e-3)
+
+
+ROBOT = ViconObject("robot1", (1234.5, -678.9, 10.0), (0.0, 0.0, 0.4))
+DECOYS = [ViconObject("robot10", (-900.0, 100.0, 0.0), (0.0, 0.0, -1.0)),  # a longer name with our prefix
+          ViconObject("robot", (50.0, 50.0, 0.0), (0.0, 0.0, 2.0)),  # a prefix of our name
+          ViconObject("table", (0.0, 0.0, 700.0), (0.0, 0.0, 0.0))]
+
+
+@pytest.mark.parametrize("position", range(len(DECOYS) + 1))
+def test_the_object_is_chosen_by_name_wherever_it_is_in_the_datagram(position):
+    objs = DECOYS[:position] + [ROBOT] + DECOYS[position:]
+    src = ViconUdpSource(ScaledClock(), "127.0.0.1", 0, "robot1", [__import__("ipaddress").ip_network("127.0.0.0/8")],
+                         MocapTransform())
+    src.datagram_received(build_datagram(5, objs, extra_items=[(7, b"\x01\x02")]), ("127.0.0.1", 5000))
+    p = src._q.get_nowait()
+    assert (p.x, p.y, p.theta) == pytest.approx((1.2345, -0.6789, 0.4), abs=1e-12)
+    # and a frame without it is dropped, never answered with a neighbour
+    src.datagram_received(build_datagram(6, DECOYS), ("127.0.0.1", 5000))
+    assert src._q.empty() and src.drops["object not in frame"] == 1
 
 
 VALID = build_datagram(7, [ViconObject("robot1", (100.0, 200.0, 0.0), (0.0, 0.0, 0.3))])
@@ -180,14 +207,33 @@ def vicon_cfg(**loop):
     return replace(cfg, loop=replace(cfg.loop, **loop)) if loop else cfg
 
 
+class UsedPoses:
+    """A monitor that only watches: the poses the controller was about to use (it runs last, so it
+    sees exactly the ticks no other monitor held)."""
+
+    def __init__(self):
+        self.poses: list[PoseSample] = []
+
+    def check(self, tick):
+        self.poses.append(tick.pose)
+
+
 def mission_over_udp(faults: Faults, seed=1, pause=None, **loop):
     loop_ = runtime.build(vicon_cfg(**loop), speed=1.0)
     robot = loop_.sink.robot
     src = loop_.source
+    loop_.used = UsedPoses()
+    loop_.monitors.append(loop_.used)
+    loop_.truths = []  # every true pose the emitter turned into a datagram
+
+    def truth():
+        p = robot.pose()
+        loop_.truths.append(p)
+        return p
 
     async def emit():
         await src.opened.wait()
-        em = ViconEmitter(robot.pose, "robot1", ("127.0.0.1", src.bound[1]), faults, seed)
+        em = ViconEmitter(truth, "robot1", ("127.0.0.1", src.bound[1]), faults, seed)
         try:
             t = loop_.clock.now()
             while True:
@@ -209,26 +255,39 @@ def mission_over_udp(faults: Faults, seed=1, pause=None, **loop):
     return loop_
 
 
-def test_mission_over_loopback_udp_with_spikes_matches_the_clean_run():
-    clean = mission_over_udp(Faults()).summary()
-    noisy = mission_over_udp(Faults(spike_prob=0.01, startup_burst=12, dup_prob=0.01, reorder_prob=0.01,
-                                    extra_objects=2, garbage_prob=0.01)).summary()
-    for s in (clean, noisy):
-        assert s["arrived"] and s["stopped"] and s["min_clearance_m"] > 0
-    assert noisy["pose"]["rejected"] > 12
-    assert abs(noisy["position_error_m"] - clean["position_error_m"]) <= 0.01
-    assert abs(noisy["heading_error_deg"] - clean["heading_error_deg"]) <= 1.0
-    drops = noisy["pose"]["source"]["dropped"]
+def test_mission_over_loopback_udp_with_spikes_never_steers_by_a_spike():
+    lp = mission_over_udp(Faults(spike_prob=0.01, startup_burst=12, dup_prob=0.01, reorder_prob=0.01,
+                                 extra_objects=2, garbage_prob=0.01))
+    s = lp.summary()
+    assert s["arrived"] and s["stopped"] and s["min_clearance_m"] > 0
+    assert s["pose"]["rejected"] > 12
+    drops = s["pose"]["source"]["dropped"]
     assert drops.get("duplicate frame", 0) > 0 and drops.get("stale (reordered) frame", 0) > 0
+    # every pose the controller used is one the robot really had (spikes move it ≥ 0.2 m or 30°)
+    truths = np.array(lp.truths)
+    used = [p for p in lp.used.poses if p is not None]
+    assert len(used) > 100
+    for p in used:
+        dpos = np.hypot(truths[:, 0] - p.x, truths[:, 1] - p.y)
+        dth = np.abs(np.angle(np.exp(1j * (truths[:, 2] - p.theta))))
+        assert np.min(np.maximum(dpos, dth)) < 1e-6, (p, "is not a pose the robot had")
+    # and the true robot, not only its measurement, ended at the goal
+    *_, x, y, th = lp.sink.calls[-1]
+    assert math.hypot(x, y) <= 0.02 and abs(math.degrees(th)) <= 3.0
 
 
 def test_dropout_stops_the_wheels_and_the_mission_resumes():
     lp = mission_over_udp(Faults(), pause=(1.0, 1.5))
     s = lp.summary()
     calls = lp.sink.calls
-    last_send_before = max(t for t, k, *_ in calls if k == "send" and t < 1.2)
     first_stop = min(t for t, k, *_ in calls if k == "stop" and t > 1.0)
-    assert first_stop - last_send_before <= lp.p.pose_timeout_s + 1 / lp.p.rate_hz + 0.01
+    last_pose = max(p.t for p in lp.used.poses if p is not None and p.t < first_stop)
+    # the stopping tick is the first one whose pose is older than the timeout: at most one period after
+    # it expired, plus however late that tick woke and computed and then reached the drive — the worst
+    # of each measured in this run, counted twice for the hop from the tick into the drive call
+    slack = 2 * (max(lp.stats.lateness) + max(lp.stats.compute))
+    assert lp.p.pose_timeout_s < first_stop - last_pose <= lp.p.pose_timeout_s + 1 / lp.p.rate_hz + slack
+    assert not [t for t, k, *_ in calls if k == "send" and first_stop < t < 1.5]  # held while the stream is dead
     assert any("resumed" in e for e in s["events"]) and s["arrived"]
 
 
