@@ -243,7 +243,8 @@ def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
 
 def test_speed_refused_unless_every_adapter_is_simulated(tmp_path):
     # real adapters, not a patched flag: a Vicon source on loopback, a CoroWare drive on a path
-    vicon = write_cfg(tmp_path, whole=("pose_source",), pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": "sim1"})
+    vicon = write_cfg(tmp_path, whole=("pose_source",),
+                      pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": "sim1"})
     r = robotd("run", str(vicon), "--speed", "5", "--json")
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     (line,) = r.stderr.strip().splitlines()

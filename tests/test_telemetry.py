@@ -1,19 +1,21 @@
 """Telemetry: Zenoh bus → MCAP recorder, crash safety, replay, plot."""
 
+import contextlib
 import json
-import select
+import math
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
 import yaml
-from helpers import free_port, robotd
+from helpers import ANY_LOOPBACK, png_content, procs, read_stderr_until, robotd
 from mcap.reader import make_reader
 
 from robotd.telemetry.logread import read_log
+from robotd.telemetry.recorder import stream_of
+from robotd.telemetry.schemas import schema_for
 
 ROOT = Path(__file__).resolve().parent.parent
 SIM = ROOT / "configs" / "sim.yaml"
@@ -21,7 +23,7 @@ SIM = ROOT / "configs" / "sim.yaml"
 
 def cfg_file(tmp_path, **telemetry):
     data = yaml.safe_load(SIM.read_text())
-    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), "listen": [f"tcp/127.0.0.1:{free_port()}"], **telemetry}
+    data["telemetry"] = {"log_dir": str(tmp_path / "logs"), "listen": [ANY_LOOPBACK], **telemetry}
     p = tmp_path / "sim.yaml"
     p.write_text(yaml.safe_dump(data))
     return p
@@ -50,16 +52,19 @@ def test_recorded_run_reads_back_with_schemas_counts_and_order(recorded_run):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             assert msg.log_time >= last.get(channel.topic, 0)  # per channel, in order
             last[channel.topic] = msg.log_time
-            if schema.name in ("foxglove.PoseInFrame", "foxglove.SceneUpdate"):
-                v = validators.setdefault(schema.name, jsonschema.Draft7Validator(json.loads(schema.data)))
-                v.validate(json.loads(msg.data))
+            # the schema stored with the channel is the published one for its stream, not whatever the
+            # recorder wrote; messages are checked against the published one
+            published = schema_for(stream_of(channel.topic))
+            assert schema.name == published["title"] and json.loads(schema.data) == published, channel.topic
+            v = validators.setdefault(channel.topic, jsonschema.Draft7Validator(published))
+            v.validate(json.loads(msg.data))
     ticks = recorded_run["loop"]["ticks"]
     assert counts["robotd/sim1/tick"] == ticks
     commanded = sum(1 for _, _, m in read_log(path).stream("tick") if m["commanded"])
     assert counts["robotd/sim1/cmd"] == commanded > 0.9 * ticks
     assert counts["robotd/sim1/scene"] >= 1 and counts["robotd/sim1/pose/filtered"] > ticks
     assert {"robotd/sim1/mission", "robotd/sim1/loop", "robotd/sim1/diagnostics"} <= set(counts)
-    assert set(validators) == {"foxglove.PoseInFrame", "foxglove.SceneUpdate"}
+    assert {"robotd/sim1/pose/raw", "robotd/sim1/scene", "robotd/sim1/tick", "robotd/sim1/cmd"} <= set(validators)
 
 
 def test_replay_of_a_daemon_run_gives_identical_commands(recorded_run):
@@ -85,28 +90,22 @@ def test_replay_of_a_sim_run_is_identical_and_a_changed_gain_is_not(tmp_path):
     assert not out["identical"] and out["max_abs_diff"]["omega_raw"] > 0 and out["rms_diff"]["omega_raw"] > 0
 
 
-def _run_until(tmp_path, t_min):
-    p = cfg_file(tmp_path)
-    proc = subprocess.Popen([sys.executable, "-m", "robotd.cli", "run", str(p), "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t = 0.0
-    while t < t_min:
-        ready, _, _ = select.select([proc.stderr], [], [], 30)
-        assert ready, "no progress"
-        line = proc.stderr.readline()
-        assert line, "daemon ended early"
-        t = float(line.split("t=")[1].split("s")[0])
-    return proc, t
+@contextlib.contextmanager
+def daemon_past(tmp_path, t_min):
+    """A `robotd run` child whose progress has passed mission time ``t_min``; reaped on the way out."""
+    with procs() as ps:
+        proc = ps.start("run", str(cfg_file(tmp_path)), "--json")
+        t = 0.0
+        while t < t_min:
+            line = read_stderr_until(proc, "t=")
+            t = float(line.split("t=")[1].split("s")[0])
+        yield proc, t
 
 
 def test_sigkill_loses_at_most_about_a_second(tmp_path):
-    proc, t_seen = _run_until(tmp_path, 2.0)
-    try:
+    with daemon_past(tmp_path, 2.0) as (proc, t_seen):
         proc.kill()
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     (path,) = (tmp_path / "logs").glob("*.mcap")
     log = read_log(path)
     assert not log.complete  # no summary after a SIGKILL …
@@ -117,9 +116,9 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path):
 
 
 def test_sigterm_writes_summary_and_index(tmp_path):
-    proc, _ = _run_until(tmp_path, 1.0)
-    proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=30)
+    with daemon_past(tmp_path, 1.0) as (proc, _):
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 143
     s = json.loads(out)
     with open(s["log"], "rb") as fh:
@@ -144,11 +143,19 @@ def test_plot_has_the_expected_axes_and_series(recorded_run):
     assert len(fig.axes[4].lines[0].get_xdata()) > 100  # v series
 
 
-def test_plot_cli_writes_png(recorded_run, tmp_path):
+def test_plot_cli_writes_a_figure_with_drawn_content(recorded_run, tmp_path):
     out = tmp_path / "p.png"
     r = robotd("plot", recorded_run["log"], "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert out.read_bytes()[:4] == b"\x89PNG"
+    px = png_content(out)
+    # six panels of curves, text and markers: well over a few per cent of the pixels are ink, in
+    # several colours (series are told apart by colour), and no panel is empty
+    assert px["drawn"] > 0.05 and px["colours"] >= 4, (px["drawn"], px["colours"])
+    rgb, h, w = px["rgb"], px["height"], px["width"]
+    background = rgb[0, 0]
+    for rows in (slice(0, h // 3), slice(h // 3, 2 * h // 3), slice(2 * h // 3, h)):
+        for cols in (slice(0, w // 2), slice(w // 2, w)):
+            assert (rgb[rows, cols] != background).any(axis=-1).mean() > 0.02
     r = robotd("plot", str(tmp_path / "missing.mcap"))
     assert r.returncode == 2 and "log not found" in r.stderr
 
@@ -156,11 +163,27 @@ def test_plot_cli_writes_png(recorded_run, tmp_path):
 def test_replay_pose_source_reruns_a_recorded_mission(recorded_run, tmp_path):
     data = yaml.safe_load(SIM.read_text())
     data["pose_source"] = {"type": "replay", "file": recorded_run["log"]}
-    data["telemetry"] = {"enabled": False}
+    # a start pose the recording never had: poses from anywhere but the file would show it
+    data["start"] = {"x": -0.5, "y": 0.5, "theta_deg": 90.0}
+    data["telemetry"] = {"listen": [ANY_LOOPBACK], "log_dir": str(tmp_path / "logs")}
     p = tmp_path / "replay.yaml"
     p.write_text(yaml.safe_dump(data))
     r = robotd("run", str(p), "--speed", "10", "--json", "-q")
-    # the recorded poses drive the loop again: same goal reached, commands sent, wheels stopped
-    s = json.loads(r.stdout)
     assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
     assert s["arrived"] and s["stopped"] and s["pose"]["received"] > 100
+
+    def poses(path):
+        out = []
+        for _, _, m in read_log(path).stream("pose/raw"):
+            pos, q = m["pose"]["position"], m["pose"]["orientation"]
+            out.append((pos["x"], pos["y"], 2 * math.atan2(q["z"], q["w"])))
+        return out
+
+    original, replayed = np.array(poses(recorded_run["log"])), np.array(poses(s["log"]))
+    assert len(replayed) == s["pose"]["received"] <= len(original)
+    # the loop saw the recorded poses, in order, from the recorded start — not the configured one
+    diff = replayed - original[: len(replayed)]
+    diff[:, 2] = np.angle(np.exp(1j * diff[:, 2]))
+    assert np.abs(diff).max() < 1e-9
+    assert np.abs(replayed[0, :2] - (0.5, 0.7)).max() < 1e-9

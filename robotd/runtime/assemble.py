@@ -82,7 +82,7 @@ def detach_telemetry(loop: ControlLoop) -> str | None:
         return None
     session, bus, rec = parts
     if rec is not None:
-        rec.stop()
+        rec.stop(expect=bus.published)  # everything this daemon published reaches its own log
     bus.close()
     session.close()
     return str(rec.path) if rec is not None else None

@@ -78,11 +78,14 @@ class Recorder:
         self.received = 0
         self.batch_s = 0.05
         self._stop = threading.Event()
+        self._arrived = threading.Condition()
         self._thread = threading.Thread(target=self._run, name="robotd-recorder", daemon=True)
         self._sub = None
 
     def _on_sample(self, sample) -> None:  # noqa: ANN001 — zenoh callback thread
-        self.received += 1
+        with self._arrived:
+            self.received += 1
+            self._arrived.notify_all()
         item = (str(sample.key_expr), sample.payload.to_bytes(), time.time_ns(),
                 read_wall_attachment(sample.attachment))
         try:
@@ -115,7 +118,11 @@ class Recorder:
                 last_flush, dirty = time.monotonic(), False
         self.log.close()
 
-    def stop(self) -> None:
+    def stop(self, expect: int = 0, timeout: float = 1.0) -> None:
+        """Stop recording; with ``expect``, first wait (bounded) until that many samples arrived, so
+        the last messages a daemon published before stopping are not cut off in flight."""
+        with self._arrived:
+            self._arrived.wait_for(lambda: self.received >= expect, timeout)
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
