@@ -3,24 +3,25 @@
 import json
 import select
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
-from helpers import free_port
+from helpers import CLI, PortTaken, Procs, on_free_port
 
 from robotd.telemetry.bus import BusError, BusSettings, open_session
 from robotd.telemetry.logread import read_log
 
 ROOT = Path(__file__).resolve().parent.parent
-PY = [sys.executable, "-m", "robotd.cli"]
-
+PY = CLI
 
 
 def wait_line(proc, needle: str, timeout: float = 30) -> str:
+    """The first stderr line with ``needle``. A child that died because its port was taken between
+    picking and binding raises PortTaken (the caller retries on another port)."""
     deadline = time.monotonic() + timeout
+    seen = []
     while time.monotonic() < deadline:
         ready, _, _ = select.select([proc.stderr], [], [], deadline - time.monotonic())
         if not ready:
@@ -30,28 +31,12 @@ def wait_line(proc, needle: str, timeout: float = 30) -> str:
             return line
         if not line:
             break
-    raise AssertionError(f"{needle!r} not seen")
-
-
-class Procs:
-    def __init__(self):
-        self.ps: list[subprocess.Popen] = []
-
-    def start(self, *args, cwd=None) -> subprocess.Popen:
-        p = subprocess.Popen([*PY, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
-        self.ps.append(p)
-        return p
-
-    def close(self):
-        for p in self.ps:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.ps:
-            try:
-                p.communicate(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.communicate()
+        seen.append(line)
+    text = "".join(seen)
+    if "Address already in use" in text:
+        proc.wait(timeout=10)
+        raise PortTaken(text)
+    raise AssertionError(f"{needle!r} not seen; stderr: {text[-500:]!r}")
 
 
 @pytest.fixture
@@ -61,10 +46,22 @@ def procs():
     ps.close()
 
 
-def daemon_cfg(tmp_path, robot, port, zconf=None):
+def start_router(procs, *extra):
+    """A router-mode recorder listening on a free loopback port: (port, process)."""
+    def start(port):
+        rec = procs.start("record", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}", *extra)
+        wait_line(rec, "recording")
+        return rec
+    return on_free_port(start)
+
+
+def daemon_cfg(tmp_path, robot, port, zconf=None, crawl=False):
     d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
     d["robot"]["id"] = robot
     d["telemetry"] = {"mode": "peer", "listen": [], "connect": [f"tcp/127.0.0.1:{port}"], "record": False}
+    if crawl:  # 1 mm/s: a mission that cannot end by itself while the test runs (it is aborted)
+        d["limits"]["v_max"] = 0.001
+        d["loop"]["mission_timeout_s"] = 3600
     if zconf:
         d["telemetry"]["zenoh_config"] = str(zconf)
     p = tmp_path / f"{robot}.yaml"
@@ -96,41 +93,50 @@ def until(pred, timeout=30.0):
     raise AssertionError("condition not reached")
 
 
+def mission(port, robot, op, *args, zconf=None):
+    extra = ["--zenoh-config", str(zconf)] if zconf else []
+    return subprocess.run([*PY, "mission", op, "--robot", robot, *args, "--connect", f"tcp/127.0.0.1:{port}",
+                           *extra], capture_output=True, text=True, timeout=60)
+
+
 def test_fleet_meets_through_a_router_recorder_and_missions_reach_one_robot(tmp_path, procs):
-    port = free_port()
     rec_out = tmp_path / "fleet.mcap"
-    rec = procs.start("record", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}", "--out", str(rec_out))
-    wait_line(rec, "recording")
+    port, _ = start_router(procs, "--out", str(rec_out))
     for r in ("r1", "r2", "r3"):
-        d = procs.start("serve", str(daemon_cfg(tmp_path, r, port)), "--speed", "5")
+        d = procs.start("serve", str(daemon_cfg(tmp_path, r, port, crawl=r == "r2")), "--speed", "5")
         wait_line(d, "serving")
     for r in ("r1", "r2", "r3"):  # each reachable through the router
         until(lambda r=r: ask(port, r, "status", timeout=1.0))
-    r = subprocess.run([*PY, "mission", "start", "--robot", "r2", "--goal", "0,0,0", "--connect",
-                        f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+    r = mission(port, "r2", "start", "--goal", "0,0,0")
     assert r.returncode == 0 and json.loads(r.stdout)["accepted"], r.stderr
-    busy = subprocess.run([*PY, "mission", "start", "--robot", "r2", "--goal", "0,0,0", "--connect",
-                           f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+    # r2 crawls: its mission is still running whenever the second request arrives, however slow the CLI
+    busy = mission(port, "r2", "start", "--goal", "0,0,0")
     assert busy.returncode == 1 and "a mission is running" in busy.stderr
     for bad, why in (({"goal": "here"}, "malformed request"), ({"goal": [0.4, 0.4, 0]}, "contains the goal pose")):
         ok, body = ask(port, "r1", "start", bad)
         assert not ok and why in body["error"]
-    done = until(lambda: (s := ask(port, "r2", "status", timeout=1.0)) and s[1]["state"] == "idle"
+    r = mission(port, "r3", "start", "--goal", "0,0,0")
+    assert r.returncode == 0 and json.loads(r.stdout)["accepted"], r.stderr
+    done = until(lambda: (s := ask(port, "r3", "status", timeout=1.0)) and s[1]["state"] == "idle"
                  and s[1]["last"] and s[1])
     assert done["last"]["arrived"] and done["missions"] == 1
-    for other in ("r1", "r3"):
-        ok, st = ask(port, other, "status")
-        assert st["missions"] == 0 and st["state"] == "idle"
-    assert ask(port, "r1", "status")[1]["refusals"] == 2
+    ab = mission(port, "r2", "abort")
+    assert ab.returncode == 0, ab.stderr
+    ok, st = ask(port, "r2", "status")
+    assert st["state"] == "idle" and st["missions"] == 1
+    assert st["last"]["reason"] == "aborted" and st["last"]["stopped"] and not st["last"]["arrived"]
+    ok, st = ask(port, "r1", "status")
+    assert st["missions"] == 0 and st["state"] == "idle" and st["refusals"] == 2
     live = subprocess.run([*PY, "status", "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True,
                           timeout=60)
     assert live.returncode == 0 and {"r1: idle", "r2: idle", "r3: idle"} <= set(live.stdout.split("\n"))
     procs.close()
     log = read_log(rec_out)
     assert log.complete and log.robots == ["r1", "r2", "r3"]
-    assert log.stream("cmd", "r2") and not log.stream("cmd", "r1") and not log.stream("cmd", "r3")
+    assert log.stream("cmd", "r2") and log.stream("cmd", "r3") and not log.stream("cmd", "r1")
     refusals = [m for _, _, m in log.stream("diagnostics", "r1") if "refused" in m.get("event", "")]
     assert len(refusals) == 2  # refusals are reported on the bus
+    assert any("refused" in m.get("event", "") for _, _, m in log.stream("diagnostics", "r2"))  # the busy one
 
 
 def auth_configs(tmp_path):
@@ -144,10 +150,7 @@ def auth_configs(tmp_path):
 
 def test_authentication_and_access_control_on_the_mission_key_space(tmp_path, procs):
     router, users = auth_configs(tmp_path)
-    port = free_port()
-    rec = procs.start("record", "--mode", "router", "--listen", f"tcp/127.0.0.1:{port}", "--zenoh-config",
-                      str(router), "--out", str(tmp_path / "lab.mcap"))
-    wait_line(rec, "recording")
+    port, _ = start_router(procs, "--zenoh-config", str(router), "--out", str(tmp_path / "lab.mcap"))
     d = procs.start("serve", str(daemon_cfg(tmp_path, "lab1", port, users["robot"])), "--speed", "5")
     wait_line(d, "serving")
     until(lambda: ask(port, "lab1", "status", zconf=users["operator"], timeout=1.0))
@@ -170,13 +173,15 @@ def test_authentication_and_access_control_on_the_mission_key_space(tmp_path, pr
 
 
 def test_local_cli_works_unconfigured_on_loopback(tmp_path, procs):
-    port = free_port()
-    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
-    d["telemetry"] = {"listen": [f"tcp/127.0.0.1:{port}"], "record": False}
-    p = tmp_path / "solo.yaml"
-    p.write_text(yaml.safe_dump(d))
-    srv = procs.start("serve", str(p), "--speed", "5")
-    wait_line(srv, "serving")
+    def start(port):
+        d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+        d["telemetry"] = {"listen": [f"tcp/127.0.0.1:{port}"], "record": False}
+        p = tmp_path / "solo.yaml"
+        p.write_text(yaml.safe_dump(d))
+        srv = procs.start("serve", str(p), "--speed", "5")
+        wait_line(srv, "serving")
+
+    port, _ = on_free_port(start)
     until(lambda: ask(port, "sim1", "status", timeout=1.0))
     r = subprocess.run([*PY, "mission", "status", "--robot", "sim1", "--connect", f"tcp/127.0.0.1:{port}"],
                        capture_output=True, text=True, timeout=60)
