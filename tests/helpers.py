@@ -143,7 +143,8 @@ class VirtualClock:
 
 def png_content(path: str | Path) -> dict:
     """What a PNG shows, from its decoded pixels: size, the share of pixels that are not the
-    background (the most common colour), and how many distinct colours cover ≥ 0.05 % of it."""
+    background (the most common colour), the share in colour (not white, grey or black: empty axes
+    have none), and how many distinct colours each cover ≥ 0.05 % of the image."""
     import matplotlib.image as mpimg
     import numpy as np
 
@@ -153,7 +154,15 @@ def png_content(path: str | Path) -> dict:
     codes = flat[:, 0] * 65536 + flat[:, 1] * 256 + flat[:, 2]
     values, counts = np.unique(codes, return_counts=True)
     background = values[np.argmax(counts)]
+    chroma = flat.max(axis=1) - flat.min(axis=1)
     return {"height": img.shape[0], "width": img.shape[1],
             "drawn": float(np.mean(codes != background)),
+            "coloured": float(np.mean(chroma > 60)),
             "colours": int(np.sum(counts >= 0.0005 * codes.size)),
             "rgb": rgb}
+
+
+def coloured_share(rgb, rows: slice = slice(None), cols: slice = slice(None)) -> float:
+    """The share of a region's pixels in colour (see :func:`png_content`)."""
+    part = rgb[rows, cols]
+    return float(((part.max(axis=-1) - part.min(axis=-1)) > 60).mean())

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from helpers import robotd
+from helpers import coloured_share, png_content, robotd
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -22,7 +22,12 @@ def test_sim_json_is_one_object_and_files_are_written(tmp_path):
     assert set(out["final_pose"]) == {"x", "y", "theta_deg"}
     csv = Path(out["trajectory_csv"])
     assert csv.read_text().splitlines()[0] == "t,x,y,theta,v,omega"
-    assert Path(out["figure_png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    px = png_content(out["figure_png"])
+    # a path over φ contours and three time series: ink over much of it in many colours (empty axes:
+    # ~6 % ink, 3 colours, none in colour), coloured content in the path panel and in the time series
+    assert px["drawn"] > 0.07 and px["colours"] >= 6, (px["drawn"], px["colours"])
+    rgb, w = px["rgb"], px["width"]
+    assert coloured_share(rgb, cols=slice(0, w // 2)) > 0.01 and coloured_share(rgb, cols=slice(w // 2, w)) > 0.005
 
 
 def test_sim_is_deterministic(tmp_path):

@@ -33,7 +33,8 @@ def test_overrun_is_counted_and_next_tick_is_not_doubled():
 
 def test_overrun_landing_exactly_on_a_deadline_moves_past_it():
     s = TickSchedule(0.0, 0.5)
-    assert s.advance(1.0) > 1.0
+    # the tick at 0 finished exactly at the deadline 1.0: 0.5 and 1.0 are gone, the next is 1.5
+    assert s.advance(1.0) == 1.5 and s.overruns == 1
 
 
 finite = st.floats(-50, 50, allow_nan=False)

@@ -11,9 +11,14 @@ from robotd.offline.worldgen import random_free_pose, random_sphere_world
 RUNS = 300
 
 
-def classify(field: ReferenceField, x: float, y: float) -> str:
-    """Why a run ended away from the goal: the critical point of φ it stalled at."""
-    qx, qy = field.to_goal(x, y)
+GOAL_RADIUS = 0.05  # φ's one true minimum: a stall this close to the goal is a controller failure
+
+
+def classify(field: ReferenceField, goal, x: float, y: float) -> str:
+    """Why a run ended away from the goal: the critical point of φ it stalled at. A stall at the goal
+    itself is not excused as a "local minimum": the goal *is* φ's minimum, and arriving there is the job."""
+    if math.hypot(x - goal.x, y - goal.y) < GOAL_RADIUS:
+        return "at the goal"
     _, gx, gy, hxx, hxy, hyy = field.potential.derivs(x, y)
     tr, det = hxx + hyy, hxx * hyy - hxy * hxy
     if math.hypot(gx, gy) > 0.05:
@@ -41,12 +46,12 @@ def test_random_worlds_never_collide_and_almost_always_arrive():
         outcomes[res.reason] = outcomes.get(res.reason, 0) + 1
         min_clear = min(min_clear, res.min_clearance_m)
         if not res.arrived:
-            why = classify(field, res.final.x, res.final.y)
+            why = classify(field, goal, res.final.x, res.final.y)
             explained[why] = explained.get(why, 0) + 1
     rate = outcomes.get("arrived", 0) / RUNS
     print(f"\nrandom worlds: {RUNS} runs, arrival rate {rate:.1%}, outcomes {outcomes}, "
           f"non-arrivals stalled at {explained}, min clearance {min_clear:.2e} m")
     assert outcomes.get("fault", 0) == 0 and min_clear > 0
     assert rate >= 0.95
-    # every non-arrival is a stall at a critical point of φ, not a controller failure
-    assert explained.get("moving", 0) == 0
+    # every non-arrival is a stall at a critical point of φ away from the goal, not a controller failure
+    assert explained.get("moving", 0) == 0 and explained.get("at the goal", 0) == 0

@@ -21,15 +21,50 @@ def run(cfg, start=None, **ctl):
     return simulate(cfg.world, cfg.goal, start or cfg.start, c, cfg.sim.dt, cfg.sim.duration_s), c
 
 
-def test_s1_arrives_within_5s_accurately_without_collision():
-    res, _ = run(config.load(CONFIGS / "paper-s1.yaml"))
+def unicycle_rk4(x, y, th, v, w, dt, n=64):
+    """ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω by classical Runge–Kutta: an integrator we did not write the
+    closed form of, to check the simulator's exact arc step against."""
+    h = dt / n
+
+    def f(s):
+        return (v * math.cos(s[2]), v * math.sin(s[2]), w)
+
+    s = (x, y, th)
+    for _ in range(n):
+        k1 = f(s)
+        k2 = f(tuple(a + 0.5 * h * b for a, b in zip(s, k1)))
+        k3 = f(tuple(a + 0.5 * h * b for a, b in zip(s, k2)))
+        k4 = f(tuple(a + h * b for a, b in zip(s, k3)))
+        s = tuple(a + h / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4))
+    return s
+
+
+def test_s1_arrives_within_5s_without_collision_along_the_commanded_motion():
+    cfg = config.load(CONFIGS / "paper-s1.yaml")
+    res, _ = run(cfg)
     assert res.arrived and res.reason == "arrived"
     assert res.duration_s <= 5.0
-    assert res.position_error_m <= 0.02
-    assert res.heading_error_deg <= 3.0
     assert res.min_clearance_m > 0
     # it goes round the obstacle: first left (x decreasing) while above it
     assert min(res.trajectory.x) < 0
+    # each step is where the commanded (v, ω) held for dt really takes the robot
+    tr = res.trajectory
+    for k in range(len(tr.t) - 1):
+        x, y, th = unicycle_rk4(tr.x[k], tr.y[k], tr.theta[k], tr.v[k], tr.omega[k], cfg.sim.dt)
+        assert math.hypot(x - tr.x[k + 1], y - tr.y[k + 1]) < 1e-9, k
+        assert abs(math.remainder(th - tr.theta[k + 1], math.tau)) < 1e-9, k
+
+
+@pytest.mark.parametrize("name", ["paper-s1.yaml", "paper-s2-hybrid.yaml"])
+def test_the_robot_converges_far_inside_the_arrival_tolerance(name):
+    """Arrival is judged at 2 cm / 3°; the controller does not just reach that band, it converges:
+    with a tolerance ten times tighter it still arrives, and without collision."""
+    cfg = config.load(CONFIGS / name)
+    tight = replace(cfg.controller, arrive_position_m=cfg.controller.arrive_position_m / 10,
+                    arrive_heading_rad=cfg.controller.arrive_heading_rad / 10)
+    res, _ = run(replace(cfg, controller=tight, sim=replace(cfg.sim, duration_s=4 * cfg.sim.duration_s)))
+    assert res.arrived and res.min_clearance_m > 0
+    assert res.position_error_m <= 0.002 and res.heading_error_deg <= 0.3
 
 
 def test_s1_with_wrong_sign_field_is_what_the_spec_warns_about():

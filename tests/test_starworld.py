@@ -6,7 +6,7 @@ import random
 from pathlib import Path
 
 import yaml
-from helpers import robotd
+from helpers import coloured_share, png_content, robotd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -146,7 +146,14 @@ def test_field_figure_is_written(tmp_path):
     out = tmp_path / "f.png"
     r = robotd("field", str(ROOT / "configs" / "lab-s3.yaml"), "--out", str(out), "--grid", "40")
     assert r.returncode == 0, r.stderr
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    px = png_content(out)
+    # φ contours in colour, streamlines, outlines: most of the plot area is drawn, in many colours
+    # (empty axes have no pixel in colour)
+    assert px["drawn"] > 0.1 and px["coloured"] > 0.02 and px["colours"] >= 6, {
+        k: px[k] for k in ("drawn", "colours", "coloured")}
+    rgb, h, w = px["rgb"], px["height"], px["width"]
+    inner = (slice(h // 4, 3 * h // 4), slice(w // 4, 3 * w // 4))  # the room's middle: contours everywhere
+    assert coloured_share(rgb, *inner) > 0.02
 
 
 def test_field_figure_contents():
@@ -162,11 +169,15 @@ def test_field_figure_contents():
     assert "reference field" in ax.get_title()
 
 
-def test_s3_sim_arrives_accurately(tmp_path):
-    r = robotd("sim", str(ROOT / "configs" / "lab-s3.yaml"), "--json", "--no-plot", "--out-dir", str(tmp_path))
+def test_s3_sim_converges_far_inside_the_arrival_tolerance(tmp_path):
+    # lab-s3 arrives at 2 cm / 5°; the controller converges well inside that band, not just into it
+    data = yaml.safe_load((ROOT / "configs" / "lab-s3.yaml").read_text())
+    data["controller"]["arrival"] = {"position_m": 0.004, "heading_deg": 1.0}
+    data["sim"]["duration_s"] = 120.0
+    r = robotd("sim", str(write(tmp_path, data)), "--json", "--no-plot", "--out-dir", str(tmp_path))
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert out["arrived"] and out["position_error_m"] <= 0.02 and out["heading_error_deg"] <= 5.0
+    assert out["arrived"] and out["position_error_m"] <= 0.004 and out["heading_error_deg"] <= 1.0
     assert out["min_clearance_m"] > 0
 
 

@@ -10,7 +10,7 @@ import jsonschema
 import numpy as np
 import pytest
 import yaml
-from helpers import ANY_LOOPBACK, png_content, procs, read_stderr_until, robotd
+from helpers import ANY_LOOPBACK, coloured_share, png_content, procs, read_stderr_until, robotd
 from mcap.reader import make_reader
 
 from robotd.telemetry.logread import read_log
@@ -148,14 +148,15 @@ def test_plot_cli_writes_a_figure_with_drawn_content(recorded_run, tmp_path):
     r = robotd("plot", recorded_run["log"], "--out", str(out))
     assert r.returncode == 0, r.stderr
     px = png_content(out)
-    # six panels of curves, text and markers: well over a few per cent of the pixels are ink, in
-    # several colours (series are told apart by colour), and no panel is empty
-    assert px["drawn"] > 0.05 and px["colours"] >= 4, (px["drawn"], px["colours"])
+    # six panels of series: ink over much of the image in many colours (empty axes: ~6 % ink,
+    # 3 colours, none of it in colour), coloured curves in at least five of the six panel areas
+    assert px["drawn"] > 0.07 and px["colours"] >= 6 and px["coloured"] > 0.003, {
+        k: px[k] for k in ("drawn", "colours", "coloured")}
     rgb, h, w = px["rgb"], px["height"], px["width"]
-    background = rgb[0, 0]
-    for rows in (slice(0, h // 3), slice(h // 3, 2 * h // 3), slice(2 * h // 3, h)):
-        for cols in (slice(0, w // 2), slice(w // 2, w)):
-            assert (rgb[rows, cols] != background).any(axis=-1).mean() > 0.02
+    shares = [coloured_share(rgb, rows, cols) for rows in (slice(0, h // 3), slice(h // 3, 2 * h // 3),
+                                                           slice(2 * h // 3, h)) for cols in (slice(0, w // 2),
+                                                                                              slice(w // 2, w))]
+    assert sum(c > 0.001 for c in shares) >= 5, shares
     r = robotd("plot", str(tmp_path / "missing.mcap"))
     assert r.returncode == 2 and "log not found" in r.stderr
 
