@@ -72,3 +72,14 @@ def test_accel_limit_keeps_curvature_when_feasible(lim, v, w):
     # from rest, scaling toward the target is always feasible: curvature is kept
     v2, w2 = lim.apply(v, w, 0.0, 0.0, 0.01)
     assert math.isclose(w2 * v, w * v2, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def test_an_overrun_ending_on_a_deadline_schedules_the_very_next_one():
+    # finishing at n·period exactly (as floats): the next deadline is (n+1)·period, never n·period
+    # (in the past) nor (n+2)·period (a tick skipped); float rounding puts some n on either side
+    for period in (0.01, 1 / 60, 0.005):
+        for n in range(2, 1500):
+            s = TickSchedule(0.0, period)
+            now = n * period
+            nxt = s.advance(now)
+            assert now < nxt and s.k == n + 1 and nxt == s.start + (n + 1) * period, (period, n, nxt)
