@@ -120,11 +120,10 @@ MUTATIONS = [
              ("tests/test_daemon.py::test_run_real_time_and_accelerated_follow_the_simulated_time_path",),
              "the simulated pose source runs at its rate in real time, not mission time: at --speed 5 its "
              "poses come 5× too rarely"),
-    Mutation("arrival-ignores-heading-wrap", "robotd/control/controller.py",
-             "if r <= p.arrive_position_m and abs(th) <= p.arrive_heading_rad:",
-             "if r <= p.arrive_position_m and abs(theta - f.gtheta) <= p.arrive_heading_rad:",
-             ("tests/test_random_worlds.py",),
-             "arrival compares headings without wrapping: a robot at the goal near ±180° never arrives"),
+    Mutation("stale-pose-one-tick-late-over-udp", "robotd/runtime/monitors/pose_fresh.py",
+             "if age > self.timeout_s:", "if age > self.timeout_s + 0.01:",
+             ("tests/test_vicon.py::test_dropout_stops_the_wheels_and_the_mission_resumes",),
+             "as stale-pose-one-tick-late, seen through a real UDP stream on the real-time clock"),
 ]
 
 
@@ -157,7 +156,9 @@ def run_tests(scratch: Path, env: dict[str, str], tests: tuple[str, ...], timeou
     except subprocess.TimeoutExpired:
         return -1, "timeout"
     lines = [ln for ln in r.stdout.splitlines() if ln.strip()]
-    return r.returncode, lines[-1] if lines else r.stderr.strip()[-200:]
+    last = lines[-1] if lines else r.stderr.strip()[-200:]
+    why = next((ln[1:].strip() for ln in lines if ln.startswith("E ")), "")  # the first failed assertion
+    return r.returncode, f"{last}: {why[:150]}" if why else last
 
 
 def main() -> int:

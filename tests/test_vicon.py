@@ -218,12 +218,22 @@ class UsedPoses:
         self.poses.append(tick.pose)
 
 
+class AllTicks:
+    """A monitor that only watches, first in line: every tick's time and newest pose."""
+
+    def __init__(self):
+        self.ticks: list[tuple[float, PoseSample | None]] = []
+
+    def check(self, tick):
+        self.ticks.append((tick.now, tick.pose))
+
+
 def mission_over_udp(faults: Faults, seed=1, pause=None, **loop):
     loop_ = runtime.build(vicon_cfg(**loop), speed=1.0)
     robot = loop_.sink.robot
     src = loop_.source
-    loop_.used = UsedPoses()
-    loop_.monitors.append(loop_.used)
+    loop_.used, loop_.all_ticks = UsedPoses(), AllTicks()
+    loop_.monitors = [loop_.all_ticks, *loop_.monitors, loop_.used]
     loop_.truths = []  # every true pose the emitter turned into a datagram
 
     def truth():
@@ -280,13 +290,16 @@ def test_dropout_stops_the_wheels_and_the_mission_resumes():
     lp = mission_over_udp(Faults(), pause=(1.0, 1.5))
     s = lp.summary()
     calls = lp.sink.calls
+    timeout = lp.p.pose_timeout_s
+    # the first tick that saw a pose older than the timeout (measured on the ticks themselves, so
+    # however late the machine ran them) is the tick that stopped the wheels: the one before it
+    # still commanded, that one did not
+    ticks = lp.all_ticks.ticks
+    i = next(i for i, (now, p) in enumerate(ticks) if now > 1.0 and now - p.t > timeout)
+    assert ticks[i - 1][0] - ticks[i - 1][1].t <= timeout
     first_stop = min(t for t, k, *_ in calls if k == "stop" and t > 1.0)
-    last_pose = max(p.t for p in lp.used.poses if p is not None and p.t < first_stop)
-    # the stopping tick is the first one whose pose is older than the timeout: at most one period after
-    # it expired, plus however late that tick woke and computed and then reached the drive — the worst
-    # of each measured in this run, counted twice for the hop from the tick into the drive call
-    slack = 2 * (max(lp.stats.lateness) + max(lp.stats.compute))
-    assert lp.p.pose_timeout_s < first_stop - last_pose <= lp.p.pose_timeout_s + 1 / lp.p.rate_hz + slack
+    last_send = max(t for t, k, *_ in calls if k == "send" and t < first_stop)
+    assert last_send < ticks[i][0] <= first_stop < ticks[i + 1][0]
     assert not [t for t, k, *_ in calls if k == "send" and first_stop < t < 1.5]  # held while the stream is dead
     assert any("resumed" in e for e in s["events"]) and s["arrived"]
 
