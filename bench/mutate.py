@@ -124,6 +124,11 @@ MUTATIONS = [
              "if age > self.timeout_s:", "if age > self.timeout_s + 0.01:",
              ("tests/test_vicon.py::test_dropout_stops_the_wheels_and_the_mission_resumes",),
              "as stale-pose-one-tick-late, seen through a real UDP stream on the real-time clock"),
+    Mutation("loop-limits-on-a-wrong-dt", "robotd/runtime/loop.py",
+             "out = self.limits.apply(cmd.v, cmd.omega, *self._prev, 1.0 / self.p.rate_hz)",
+             "out = self.limits.apply(cmd.v, cmd.omega, *self._prev, 10.0 / self.p.rate_hz)",
+             ("tests/test_daemon.py::test_mission_arrives_on_the_offline_path_and_ends_with_a_confirmed_stop",),
+             "the loop applies the acceleration limits over ten periods instead of one"),
 ]
 
 

@@ -62,12 +62,21 @@ def test_mission_arrives_on_the_offline_path_and_ends_with_a_confirmed_stop():
     # the mock's record holds the true pose: the robot itself is at the goal, not just its measurement
     *_, x, y, th = loop.sink.calls[-1]
     assert math.hypot(x - c.goal.x, y - c.goal.y) <= c.controller.arrive_position_m
-    assert abs(math.degrees(th - c.goal.theta)) <= math.degrees(c.controller.arrive_heading_rad)
+    assert abs(math.remainder(th - c.goal.theta, math.tau)) <= c.controller.arrive_heading_rad
     # and it got there along the path of the independent offline closed loop (robotd sim's, no limits,
     # no adapters): the pose → controller → limits → drive → robot plumbing bends nothing
     ref = simulate(c.world, c.goal, c.start, c.make_controller(), 1 / c.loop.rate_hz, 30.0)
     offline = list(zip(ref.trajectory.x, ref.trajectory.y))
     assert max(nearest(offline, (q[4], q[5])) for q in loop.sink.calls) < 0.01
+    # every command the wheels got respects the configured limits, tick to tick (from rest after a stop)
+    lim, dt = c.limits, 1 / c.loop.rate_hz
+    prev = (0.0, 0.0)
+    for _, kind, v, w, *_ in loop.sink.calls:
+        assert abs(v) <= lim.v_max + 1e-9 and abs(w) <= lim.omega_max + 1e-9
+        if kind == "send":
+            assert abs(v - prev[0]) <= lim.accel_max * dt + 1e-9 and abs(w - prev[1]) <= lim.alpha_max * dt + 1e-9
+        prev = (v, w)
+    assert any(abs(w) > 0.9 * lim.omega_max for _, _, _, w, *_ in loop.sink.calls)  # the limits were reached
 
 
 def test_stale_pose_stops_at_the_first_tick_after_the_timeout():
