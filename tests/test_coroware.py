@@ -190,25 +190,34 @@ def test_the_board_receives_the_hand_computed_ticks():
     """Through the real sink and a pty: what goes down the wire for a known (v, ω)."""
     from robotd_adapters.coroware_mock import MockFirmware
 
+    class Board(MockFirmware):
+        """The mock, telling the test each time it sets the wheels."""
+
+        def __init__(self, *a):
+            super().__init__(*a)
+            self.applied: asyncio.Queue = asyncio.Queue()
+
+        def _set_wheels(self, c1, c2):
+            super()._set_wheels(c1, c2)
+            self.applied.put_nowait(f"mogo 1:{c1} 2:{c2}")
+
     async def main():
-        fw = MockFirmware(None, KIN)
+        fw = Board(None, KIN)
         sink = CorowareSerialSink(fw.path, 19200, KIN, reply_timeout_s=1.0, resend_s=10.0)
         try:
             await fw.start()
             await sink.open()
-            for k, ((v, w), line) in enumerate(HAND_TICKS):
-                n = len(fw.commands)
+            assert await fw.applied.get() == "mogo 1:0 2:0"  # the handshake's stop
+            for (v, w), line in HAND_TICKS:
                 await sink.send(v, w)
-                while len(sink.timings) <= k:  # until this mogo is acknowledged (bounded by wait_for below)
-                    await asyncio.sleep(0.005)
-                assert fw.commands[n] == line
+                assert await asyncio.wait_for(fw.applied.get(), 5) == line
             await sink.stop()
         finally:
             await sink.close()
             fw.close()
         return fw
 
-    fw = asyncio.run(asyncio.wait_for(main(), 30))
+    fw = asyncio.run(main())
     assert [c for c in fw.commands if c.startswith("mogo")] == [line for _, line in HAND_TICKS]
 
 
