@@ -155,7 +155,7 @@ def check_isolation(scratch: Path, env: dict[str, str]) -> None:
 
 
 def run_tests(scratch: Path, env: dict[str, str], tests: tuple[str, ...], timeout: float) -> tuple[int, str]:
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *tests]  # no -x: every listed test shows
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=scratch, timeout=timeout)
     except subprocess.TimeoutExpired:

@@ -220,9 +220,9 @@ def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
     a discrete-event clock (every tick on time); a real-time run misses ticks when the machine is
     busy, and while a tick is missed the robot runs on its previous command. The tolerance is
     derived from each run's own worst gap between sends: it may wander v_max per second of missed
-    time, twice over (the excursion, and the way back). Measured: idle, within ~2 mm at 1× and 5×;
-    with two busy loops 1–4 mm at 1× and 5×, while 20× missed up to 0.8 s and wandered 0.2 m, which
-    is why the accelerated run is 5×."""
+    time, twice over (the excursion, and the way back). Measured at load ~5 on 2 cores: 1× 1–3 mm
+    (worst gap 23–32 ms), 5× 4 mm (72 ms); 20× missed up to 0.8 s between sends and wandered 0.1–0.2 m,
+    so the accelerated run is 5×: fast, and still a path worth comparing."""
     c = cfg()
     ref = virtual(c)
     run(ref)
