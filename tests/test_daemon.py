@@ -232,11 +232,13 @@ def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
     for speed in ("1", "5"):
         rec = tmp_path / f"calls-{speed}.jsonl"
         # telemetry off: this is about the clock, and the recorder's thread only adds load
-        p = write_cfg(tmp_path, drive={"type": "mock", "record": str(rec)}, telemetry={"enabled": False})
+        # start-up is mission time too: at 5× the default 2 s is 0.4 s of a loaded machine's real time
+        p = write_cfg(tmp_path, drive={"type": "mock", "record": str(rec)}, telemetry={"enabled": False},
+                      loop={"startup_timeout_s": 30.0})
         t0 = time.monotonic()
         r = robotd("run", str(p), "--json", "--speed", speed, "-q")
         wall = time.monotonic() - t0
-        assert r.returncode == 0, r.stderr
+        assert r.returncode == 0, r.stdout + r.stderr
         s = json.loads(r.stdout)
         assert s["arrived"] and s["stopped"] and s["loop"]["ticks"] > 100 and s["min_clearance_m"] > 0
         # the sim source keeps its rate in mission time (it catches up after a late wake-up, never skips)

@@ -59,6 +59,7 @@ def daemon_cfg(tmp_path, robot, port, zconf=None, crawl=False):
     d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
     d["robot"]["id"] = robot
     d["telemetry"] = {"mode": "peer", "listen": [], "connect": [f"tcp/127.0.0.1:{port}"], "record": False}
+    d["loop"]["startup_timeout_s"] = 30.0  # mission time: at --speed 5 the default 2 s is 0.4 s of real time
     if crawl:  # 1 mm/s: a mission that cannot end by itself while the test runs (it is aborted)
         d["limits"]["v_max"] = 0.001
         d["loop"]["mission_timeout_s"] = 3600

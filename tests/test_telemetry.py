@@ -24,6 +24,8 @@ SIM = ROOT / "configs" / "sim.yaml"
 def cfg_file(tmp_path, **telemetry):
     data = yaml.safe_load(SIM.read_text())
     data["telemetry"] = {"log_dir": str(tmp_path / "logs"), "listen": [ANY_LOOPBACK], **telemetry}
+    # start-up is mission time: at --speed 10 the default 2 s is 0.2 s of a loaded machine's real time
+    data["loop"]["startup_timeout_s"] = 30.0
     p = tmp_path / "sim.yaml"
     p.write_text(yaml.safe_dump(data))
     return p
@@ -34,7 +36,7 @@ def cfg_file(tmp_path, **telemetry):
 def recorded_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
     r = robotd("run", str(cfg_file(tmp)), "--speed", "10", "--json", "-q")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stdout + r.stderr
     return json.loads(r.stdout)
 
 
@@ -167,10 +169,11 @@ def test_replay_pose_source_reruns_a_recorded_mission(recorded_run, tmp_path):
     # a start pose the recording never had: poses from anywhere but the file would show it
     data["start"] = {"x": -0.5, "y": 0.5, "theta_deg": 90.0}
     data["telemetry"] = {"listen": [ANY_LOOPBACK], "log_dir": str(tmp_path / "logs")}
+    data["loop"]["startup_timeout_s"] = 30.0  # mission time, at --speed 10
     p = tmp_path / "replay.yaml"
     p.write_text(yaml.safe_dump(data))
     r = robotd("run", str(p), "--speed", "10", "--json", "-q")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stdout + r.stderr
     s = json.loads(r.stdout)
     assert s["arrived"] and s["stopped"] and s["pose"]["received"] > 100
 
