@@ -123,37 +123,41 @@ def test_pty_vanishing_is_a_reported_fault_not_a_crash():
 
 def test_replies_split_across_reads_and_byte_by_byte_are_framed():
     async def main(master, slave):
-        sink = CorowareSerialSink(os.ttyname(slave), 19200, KIN, reply_timeout_s=2.0)
+        # generous reply timeout: this is about framing, and a loaded machine paces the bytes slowly
+        sink = CorowareSerialSink(os.ttyname(slave), 19200, KIN, reply_timeout_s=10.0)
+        lines: asyncio.Queue[bytes] = asyncio.Queue()
+        buf = bytearray()
+
+        def readable():  # the host's bytes, split into command lines as they arrive
+            buf.extend(os.read(master, 100))
+            while b"\r" in buf:
+                line, _, rest = bytes(buf).partition(b"\r")
+                buf[:] = rest
+                lines.put_nowait(line)
 
         async def firmware():
-            buf = b""
             replies = {b"fw": b"Serializer 2.0", b"stop": b"ACK"}
-            answered = 0
-            while answered < 3:
-                await asyncio.get_running_loop().run_in_executor(None, lambda: None)
-                try:
-                    buf += os.read(master, 100)
-                except BlockingIOError:
-                    continue
-                while b"\r" in buf:
-                    line, _, buf = buf.partition(b"\r")
-                    reply = replies.get(line, b"ACK") + b"\r\n>"
-                    if answered == 0:  # a banner first, byte by byte
-                        reply = b"Robotics Connection\r\nSerializer v2\r\n>" + reply
-                    for k, byte in enumerate(reply):
-                        os.write(master, bytes([byte]))
-                        if answered != 1 or k % 3 == 0:
-                            await asyncio.sleep(0.001)  # the wire's pace: separate reads
-                    answered += 1
+            for answered in range(3):  # fw and stop of the handshake, then our stop
+                line = await lines.get()
+                reply = replies.get(line, b"ACK") + b"\r\n>"
+                if answered == 0:  # a banner first, byte by byte
+                    reply = b"Robotics Connection\r\nSerializer v2\r\n>" + reply
+                for k, byte in enumerate(reply):
+                    os.write(master, bytes([byte]))
+                    if answered != 1 or k % 3 == 0:
+                        await asyncio.sleep(0.001)  # the wire's pace: separate reads
 
         os.set_blocking(master, False)
+        aio = asyncio.get_running_loop()
+        aio.add_reader(master, readable)
         fw = asyncio.ensure_future(firmware())
         try:
             await sink.open()
             await sink.stop()
-            await asyncio.wait_for(fw, 5)
+            await asyncio.wait_for(fw, 30)
         finally:
             fw.cancel()
+            aio.remove_reader(master)
             await sink.close()
         return sink.firmware, sink
 
