@@ -129,6 +129,10 @@ MUTATIONS = [
              "out = self.limits.apply(cmd.v, cmd.omega, *self._prev, 10.0 / self.p.rate_hz)",
              ("tests/test_daemon.py::test_mission_arrives_on_the_offline_path_and_ends_with_a_confirmed_stop",),
              "the loop applies the acceleration limits over ten periods instead of one"),
+    Mutation("scaled-clock-ignores-speed", "robotd/runtime/clock.py",
+             "return (time.monotonic() - self._t0) * self.speed", "return time.monotonic() - self._t0",
+             ("tests/test_clock_limits.py::test_scaled_clock_runs_speed_times_the_monotonic_clock",),
+             "--speed N runs in real time"),
 ]
 
 

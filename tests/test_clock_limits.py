@@ -1,12 +1,14 @@
 """Tick schedule on a fake clock, and the limits layer's guarantees."""
 
+import asyncio
 import math
+import time
 
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from robotd.control.limits import Limits
-from robotd.runtime.clock import TickSchedule
+from robotd.runtime.clock import ScaledClock, TickSchedule
 
 
 def test_deadlines_do_not_drift_under_jitter():
@@ -83,3 +85,13 @@ def test_an_overrun_ending_on_a_deadline_schedules_the_very_next_one():
             now = n * period
             nxt = s.advance(now)
             assert now < nxt and s.k == n + 1 and nxt == s.start + (n + 1) * period, (period, n, nxt)
+
+
+def test_scaled_clock_runs_speed_times_the_monotonic_clock():
+    # bracketed by monotonic readings, so exact whatever the load: mission time advances `speed` s per s
+    c = ScaledClock(5.0)
+    m1, n1, m2 = time.monotonic(), c.now(), time.monotonic()
+    asyncio.run(c.sleep_until(n1 + 0.05))
+    m3, n2, m4 = time.monotonic(), c.now(), time.monotonic()
+    assert n2 >= n1 + 0.05  # a sleep never returns early
+    assert (m3 - m2) * 5.0 - 1e-9 <= n2 - n1 <= (m4 - m1) * 5.0 + 1e-9

@@ -13,6 +13,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import yaml
+from helpers import ANY_LOOPBACK
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -26,10 +28,18 @@ KIN = Kinematics()
 COMMAND = re.compile(r"^(fw|stop|mogo 1:-?\d+ 2:-?\d+)$")
 
 
-def demo(fault=None, at=1.0, resume=False, baud=19200, cfg=None):
+def demo(fault=None, at=1.0, resume=False, baud=19200, cfg=None, reply_timeout=None):
+    """The HIL demo, optionally with a fault armed at mission time ``at``. Tests of a fault keep the
+    default 0.1 s reply timeout (the mock's slow reply is 0.3 s); tests that must arrive pass a
+    longer one: the mock firmware shares the event loop, and a loaded machine can stall it 0.1 s."""
     cfg = cfg or config.load(ROOT / "configs" / "sim.yaml")
+    drive = {"type": "coroware_serial"}
     if resume:
-        cfg = replace(cfg, drive={"type": "coroware_serial", "resume_after_fault": True})
+        drive["resume_after_fault"] = True
+    if reply_timeout is not None:
+        drive["reply_timeout_s"] = reply_timeout
+    if len(drive) > 1:
+        cfg = replace(cfg, drive=drive)
 
     async def main():
         box = {}
@@ -71,9 +81,9 @@ def after_fault(fw):
 
 
 def test_hil_mission_arrives_and_the_last_command_is_stop():
-    loop, fw = demo()
+    loop, fw = demo(reply_timeout=1.0)
     s = loop.summary()
-    assert s["arrived"] and s["stopped"] and s["min_clearance_m"] > 0
+    assert s["arrived"] and s["stopped"] and s["min_clearance_m"] > 0, (s.get("detail"), s.get("drive"))
     cmds = fw.commands
     assert cmds[0] == "fw" and cmds[-1] == "stop"
     assert all(COMMAND.match(c) for c in cmds), [c for c in cmds if not COMMAND.match(c)][:3]
@@ -100,7 +110,7 @@ def test_each_fault_stops_the_wheels_and_is_reported(fault, kind):
 
 
 def test_reset_mid_run_reconnects_and_resumes_when_allowed():
-    loop, fw = demo("reset", resume=True)
+    loop, fw = demo("reset", resume=True, reply_timeout=1.0)
     s = loop.summary()
     assert s["arrived"], s.get("detail")
     assert s["drive"]["reconnects"] >= 1 and "unexpected banner (board reset?)" in s["drive"]["faults"]
@@ -250,8 +260,13 @@ def test_channel_map_and_signs():
 
 
 def test_demo_cli_json_arrives(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "robotd.cli", "demo", "--json", "-q", "--out-dir", str(tmp_path)],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    data = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    data["drive"] = {"type": "coroware_serial", "reply_timeout_s": 1.0}  # see demo(): arriving under load
+    data["telemetry"] = {"listen": [ANY_LOOPBACK]}
+    c = tmp_path / "demo.yaml"
+    c.write_text(yaml.safe_dump(data))
+    r = subprocess.run([sys.executable, "-m", "robotd.cli", "demo", str(c), "--json", "-q", "--out-dir",
+                        str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["arrived"] and s["stopped"] and Path(s["log"]).exists() and s["log"].endswith(".mcap")

@@ -5,7 +5,6 @@ import json
 import math
 import os
 import signal
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -235,9 +234,7 @@ def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
         # start-up is mission time too: at 5× the default 2 s is 0.4 s of a loaded machine's real time
         p = write_cfg(tmp_path, drive={"type": "mock", "record": str(rec)}, telemetry={"enabled": False},
                       loop={"startup_timeout_s": 30.0})
-        t0 = time.monotonic()
         r = robotd("run", str(p), "--json", "--speed", speed, "-q")
-        wall = time.monotonic() - t0
         assert r.returncode == 0, r.stdout + r.stderr
         s = json.loads(r.stdout)
         assert s["arrived"] and s["stopped"] and s["loop"]["ticks"] > 100 and s["min_clearance_m"] > 0
@@ -251,10 +248,6 @@ def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
         print(f"\n{speed}x: worst send gap {worst_gap * 1000:.0f} ms, path deviation {dev * 1000:.1f} mm "
               f"(tolerance {tol * 1000:.0f} mm)")
         assert dev <= tol, f"{speed}x: path {dev:.3f} m from the simulated-time one; worst send gap {worst_gap:.3f} s"
-        # the record's times are mission time: a 5× run passes them five times faster than the wall
-        # clock (its ~1 s of real mission plus the CLI's start-up stay well under the 5 s a 1× run takes)
-        if speed == "5":
-            assert wall < s["duration_s"], (wall, s["duration_s"])
 
 
 def test_speed_refused_unless_every_adapter_is_simulated(tmp_path):
