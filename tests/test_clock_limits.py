@@ -1,12 +1,14 @@
 """Tick schedule on a fake clock, and the limits layer's guarantees."""
 
+import asyncio
 import math
+import time
 
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from robotd.control.limits import Limits
-from robotd.runtime.clock import TickSchedule
+from robotd.runtime.clock import ScaledClock, TickSchedule
 
 
 def test_deadlines_do_not_drift_under_jitter():
@@ -33,7 +35,8 @@ def test_overrun_is_counted_and_next_tick_is_not_doubled():
 
 def test_overrun_landing_exactly_on_a_deadline_moves_past_it():
     s = TickSchedule(0.0, 0.5)
-    assert s.advance(1.0) > 1.0
+    # the tick at 0 finished exactly at the deadline 1.0: 0.5 and 1.0 are gone, the next is 1.5
+    assert s.advance(1.0) == 1.5 and s.overruns == 1
 
 
 finite = st.floats(-50, 50, allow_nan=False)
@@ -71,3 +74,24 @@ def test_accel_limit_keeps_curvature_when_feasible(lim, v, w):
     # from rest, scaling toward the target is always feasible: curvature is kept
     v2, w2 = lim.apply(v, w, 0.0, 0.0, 0.01)
     assert math.isclose(w2 * v, w * v2, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def test_an_overrun_ending_on_a_deadline_schedules_the_very_next_one():
+    # finishing at n·period exactly (as floats): the next deadline is (n+1)·period, never n·period
+    # (in the past) nor (n+2)·period (a tick skipped); float rounding puts some n on either side
+    for period in (0.01, 1 / 60, 0.005):
+        for n in range(2, 1500):
+            s = TickSchedule(0.0, period)
+            now = n * period
+            nxt = s.advance(now)
+            assert now < nxt and s.k == n + 1 and nxt == s.start + (n + 1) * period, (period, n, nxt)
+
+
+def test_scaled_clock_runs_speed_times_the_monotonic_clock():
+    # bracketed by monotonic readings, so exact whatever the load: mission time advances `speed` s per s
+    c = ScaledClock(5.0)
+    m1, n1, m2 = time.monotonic(), c.now(), time.monotonic()
+    asyncio.run(c.sleep_until(n1 + 0.05))
+    m3, n2, m4 = time.monotonic(), c.now(), time.monotonic()
+    assert n2 >= n1 + 0.05  # a sleep never returns early
+    assert (m3 - m2) * 5.0 - 1e-9 <= n2 - n1 <= (m4 - m1) * 5.0 + 1e-9

@@ -119,6 +119,8 @@ class Recorder:
         self.received = 0
         self.batch_s = 0.05
         self._stop = threading.Event()
+        self._arrived = threading.Event()  # set when `received` reaches `_expect`
+        self._expect = 1 << 62
         self._thread = threading.Thread(target=self._run, name="robotd-recorder", daemon=True)
         self._sub = None
 
@@ -126,6 +128,8 @@ class Recorder:
         # Runs inside the publisher's put() for our own publications: as little as possible here
         # (a GIL-atomic deque append, no lock); the recorder thread unpacks the sample.
         self.received += 1
+        if self.received >= self._expect:  # stop() waits for this count (an int compare otherwise)
+            self._arrived.set()
         if len(self.q) >= self.queue_size:
             self.dropped += 1
         else:
@@ -171,7 +175,12 @@ class Recorder:
         """For the diagnostics stream."""
         return {"recorder_dropped": self.dropped, "recorder_invalid": sum(self.log.invalid.values())}
 
-    def stop(self) -> None:
+    def stop(self, expect: int = 0, timeout: float = 1.0) -> None:
+        """Stop recording; with ``expect``, first wait (bounded) until that many samples arrived, so
+        the last messages a daemon published before stopping are not cut off in flight."""
+        self._expect = expect
+        if self.received < expect:
+            self._arrived.wait(timeout)
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
