@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
@@ -15,8 +16,15 @@ from helpers import ROOT
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory) -> Path:
     venv = tmp_path_factory.mktemp("venv")
-    # system site packages provide the dependencies; only robotd itself is built and installed
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, timeout=120)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    # the test environment's packages provide the dependencies (a path line in a .pth: its own .pth
+    # files, among them the editable robotd's finder, are not run); only robotd itself is built and
+    # installed, and the venv's own site-packages come first
+    ask = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    site = subprocess.run([str(venv / "bin" / "python"), "-c", ask], capture_output=True, text=True, check=True,
+                          timeout=60).stdout.strip()
+    deps = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
+    (Path(site) / "_robotd_test_deps.pth").write_text("\n".join(sorted(deps)) + "\n")
     r = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "--no-deps", str(ROOT)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]

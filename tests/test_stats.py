@@ -69,6 +69,6 @@ def test_window_since_a_mark_is_what_was_added_after_it_within_the_kept_tail():
     for i in range(10):
         d.add(i * 1e-3)
     assert d.since(7) == pytest.approx([7e-3, 8e-3, 9e-3]) and d.since(10) == [] and len(d.since(0)) == 10
-    for i in range(Distribution.RECENT + 5):
+    for _ in range(Distribution.RECENT + 5):
         d.add(1.0)
     assert len(d.since(0)) == Distribution.RECENT  # bounded: only the tail is kept

@@ -155,10 +155,14 @@ def test_plot_cli_writes_a_figure_with_drawn_content(recorded_run, tmp_path):
     assert px["drawn"] > 0.07 and px["colours"] >= 6 and px["coloured"] > 0.003, {
         k: px[k] for k in ("drawn", "colours", "coloured")}
     rgb, h, w = px["rgb"], px["height"], px["width"]
-    shares = [coloured_share(rgb, rows, cols) for rows in (slice(0, h // 3), slice(h // 3, 2 * h // 3),
-                                                           slice(2 * h // 3, h)) for cols in (slice(0, w // 2),
-                                                                                              slice(w // 2, w))]
-    assert sum(c > 0.001 for c in shares) >= 5, shares
+    # the path on the left in colour; on the right five stacked time panels (x, y, θ in colour,
+    # v and ω in black and orange), each with a curve drawn inside its plot area
+    assert coloured_share(rgb, slice(0, h), slice(0, w // 2)) > 0.001  # a thin path: ~0.2 % of the half
+    bands = [slice(int(h * (0.06 + 0.18 * k)), int(h * (0.06 + 0.18 * (k + 1)))) for k in range(5)]
+    right = slice(int(w * 0.58), int(w * 0.98))
+    ink = [float((rgb[b, right].min(axis=-1) < 128).mean()) for b in bands]  # dark or coloured pixels
+    assert all(s > 0.01 for s in ink), ink
+    assert sum(coloured_share(rgb, b, right) > 0.001 for b in bands[:3]) == 3
     r = robotd("plot", str(tmp_path / "missing.mcap"))
     assert r.returncode == 2 and "log not found" in r.stderr
 
