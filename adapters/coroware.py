@@ -16,54 +16,18 @@ and stops).
 from __future__ import annotations
 
 import asyncio
-import math
 import os
 import time
-from dataclasses import dataclass
 
 import serial
 
-from robotd.config.schema import ConfigError, Node
+from robotd.config.plant import kinematics_options
+from robotd.config.schema import Node
+from robotd.plant.wheels import Kinematics
 from robotd.runtime.adapters import AdapterContext
+from robotd.runtime.resolution import SubTick
 
 PROMPT = b"\r\n>"
-
-
-@dataclass(frozen=True)
-class Kinematics:
-    """(v, ω) ↔ mogo channel values (encoder ticks per velocity-PID loop period)."""
-
-    wheel_diameter_m: float = 0.1
-    ticks_per_rev: int = 624
-    pid_period_s: float = 1.0 / 60.0  # the board's vpid loop period
-    track_width_m: float = 0.3
-    track_multiplier: float = 1.875  # skid-steer: turns as if the track were this much wider
-    left_channel: int = 1
-    sign_1: int = 1
-    sign_2: int = -1
-    max_ticks: int = 127  # board limit on |mogo value|
-
-    @property
-    def ticks_per_m(self) -> float:
-        return self.ticks_per_rev / (math.pi * self.wheel_diameter_m) * self.pid_period_s
-
-    def to_channels(self, v: float, w: float) -> tuple[int, int, float]:
-        """Quantised (ch1, ch2) and the scale applied: saturation scales v and ω together
-        so the path curvature survives the board's limit."""
-        half = 0.5 * self.track_width_m * self.track_multiplier
-        left, right = (v - w * half) * self.ticks_per_m, (v + w * half) * self.ticks_per_m
-        peak = max(abs(left), abs(right))
-        k = min(1.0, self.max_ticks / peak) if peak > 0 else 1.0
-        left, right = round(left * k), round(right * k)
-        c1, c2 = (left, right) if self.left_channel == 1 else (right, left)
-        return self.sign_1 * c1, self.sign_2 * c2, k
-
-    def from_channels(self, c1: int, c2: int) -> tuple[float, float]:
-        a, b = c1 * self.sign_1, c2 * self.sign_2
-        left, right = (a, b) if self.left_channel == 1 else (b, a)
-        left, right = left / self.ticks_per_m, right / self.ticks_per_m
-        half = 0.5 * self.track_width_m * self.track_multiplier
-        return 0.5 * (left + right), (right - left) / (2 * half)
 
 
 class SinkFault(RuntimeError):
@@ -76,8 +40,11 @@ class CorowareSerialSink:
     simulated = False
 
     def __init__(self, port: str, baud: int, kin: Kinematics, reply_timeout_s: float = 0.1,
-                 resume_after_fault: bool = False, vpid: str | None = None, resend_s: float = 0.1):
+                 resume_after_fault: bool = False, vpid: str | None = None, resend_s: float = 0.1,
+                 subtick: bool = True):
         self.port_name, self.baud, self.kin = port, baud, kin
+        # sub-tick commands: each wheel's rounding residual is carried to the next mogo
+        self.subtick = SubTick(2, kin.max_ticks, enabled=subtick)
         self.reply_timeout = reply_timeout_s
         self.resume = resume_after_fault
         self.vpid = vpid
@@ -86,7 +53,7 @@ class CorowareSerialSink:
         self._buf = bytearray()
         self._reply: asyncio.Future[bytes] | None = None
         self._lock = asyncio.Lock()  # one command in flight
-        self._newest: tuple[int, int] | None = None
+        self._newest: tuple[float, float] | None = None  # (v, ω) requested; quantised when sent
         self._wake = asyncio.Event()
         self._writer: asyncio.Task | None = None
         self._recovering: asyncio.Task | None = None
@@ -205,6 +172,7 @@ class CorowareSerialSink:
         if not self.ready:
             return
         self.ready = False
+        self.subtick.reset()
         self.faults.append((time.monotonic(), fault.kind))
         if not self.resume:
             self._fault = fault
@@ -240,7 +208,7 @@ class CorowareSerialSink:
             self._wake.clear()
             if not self.ready or self._newest is None:
                 continue
-            c1, c2 = self._newest
+            c1, c2, _ = self.kin.to_channels(*self._newest, self.subtick)
             handed = self._newest_t
             try:
                 await self._ack(f"mogo 1:{c1} 2:{c2}")
@@ -263,13 +231,13 @@ class CorowareSerialSink:
     async def send(self, v: float, omega: float) -> None:
         if self._fault is not None:
             raise self._fault
-        c1, c2, _ = self.kin.to_channels(v, omega)
-        self._newest = (c1, c2)
+        self._newest = (v, omega)
         self._newest_t = time.perf_counter()
         self._wake.set()
 
     async def stop(self) -> None:
         self._newest = None
+        self.subtick.reset()
         deadline = time.monotonic() + 1.0
         while True:
             try:
@@ -290,24 +258,18 @@ class CorowareSerialSink:
 
     def diagnostics(self) -> dict:
         return {"firmware": self.firmware, "commands": self.commands, "reconnects": self.reconnects,
-                "faults": [k for _, k in self.faults]}
+                "faults": [k for _, k in self.faults],
+                "resolution": {**self.kin.resolution(), "subtick": self.subtick.enabled}}
+
+    @property
+    def resolution(self) -> tuple[float, float]:
+        """(m/s, rad/s) per tick: the stall monitor names commands below it."""
+        r = self.kin.resolution()
+        return r["m_per_s_per_tick"], r["rad_per_s_per_tick"]
 
 
 def kinematics(opts: Node) -> Kinematics:
-    k = Kinematics(
-        wheel_diameter_m=opts.number("wheel_diameter_m", 0.1, gt=0),
-        ticks_per_rev=opts.integer("ticks_per_rev", 624, ge=1),
-        pid_period_s=opts.number("pid_period_s", 1.0 / 60.0, gt=0),
-        track_width_m=opts.number("track_width_m", 0.3, gt=0),
-        track_multiplier=opts.number("track_multiplier", 1.875, ge=1),
-        left_channel=opts.integer("left_channel", 1, ge=1, le=2),
-        sign_1=opts.integer("sign_1", 1, ge=-1, le=1),
-        sign_2=opts.integer("sign_2", -1, ge=-1, le=1),
-        max_ticks=opts.integer("max_ticks", 127, ge=1),
-    )
-    if 0 in (k.sign_1, k.sign_2):
-        raise ConfigError(f"{opts.path}.sign_1", "channel signs are +1 or −1")
-    return k
+    return Kinematics(**kinematics_options(opts))
 
 
 def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
@@ -319,4 +281,5 @@ def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
         resume_after_fault=opts.boolean("resume_after_fault", False),
         vpid=opts.raw("vpid", None),
         resend_s=opts.number("resend_s", 0.1, gt=0),
+        subtick=opts.boolean("subtick", True),
     )

@@ -8,6 +8,7 @@ time whenever either adapter touches it, so both see one consistent world at any
 
 from __future__ import annotations
 
+import asyncio
 import collections
 import json
 import math
@@ -62,7 +63,14 @@ class SimPoseSource:
             while pending and pending[0].t + self.latency <= t:
                 yield pending.popleft()
             t += self.period
-            await self.clock.sleep_until(t)
+            now = self.clock.now()
+            if t <= now:
+                # behind (or a rate no clock can keep, e.g. 1e7 Hz): skip the frames missed, and
+                # yield anyway so signals and the loop run
+                t = now
+                await asyncio.sleep(0)
+            else:
+                await self.clock.sleep_until(t)
 
 
 class MockDrive:

@@ -60,22 +60,24 @@ def parse_goal(text: str) -> tuple[float, float, float]:
 
 
 class ProgressLine:
-    """One live status line on stderr: rewritten in place on a terminal, a line a second otherwise."""
+    """One live status line on stderr: rewritten in place on a terminal, a line a second otherwise
+    (and whenever the state changes: ``running``, ``holding: stale pose``, ``stalled``, …)."""
 
     def __init__(self, enabled: bool):
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
         self.last = -1e9
+        self.last_state = ""
 
     def __call__(self, p) -> None:
         if not self.enabled:
             return
-        if not self.tty and p.t - self.last < 1.0 and p.state == "running":
+        if not self.tty and p.t - self.last < 1.0 and p.state == self.last_state:
             return
-        self.last = p.t
+        self.last, self.last_state = p.t, p.state
         line = (f"t={p.t:6.2f}s  dist={p.distance_m:6.3f} m  heading err={p.heading_error_deg:7.2f}°  "
                 f"σ={p.sigma:+d}  loop={p.rate_hz:6.1f} Hz  {p.state}")
         sys.stderr.write(("\r" + line + "\x1b[K") if self.tty else line + "\n")
-        if self.tty and p.state != "running":
+        if self.tty and p.state != "running" and not p.state.startswith("holding"):
             sys.stderr.write("\n")
         sys.stderr.flush()

@@ -13,6 +13,7 @@ from typing import Any
 
 import yaml
 
+from robotd.config.plant import PlantParams, parse_plant
 from robotd.config.schema import ConfigError, Node
 from robotd.control.controller import Controller, ControllerParams
 from robotd.control.field import ReferenceField
@@ -52,6 +53,7 @@ class Config:
     outliers: GateParams | None = field(default_factory=GateParams)
     lam_setting: float | None = None  # None: λ was chosen automatically
     telemetry: BusSettings = field(default_factory=BusSettings)
+    plant: PlantParams = field(default_factory=PlantParams)  # the simulated robot of `sim` and `demo`
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -134,6 +136,9 @@ def parse(data: Any, path: str = "<config>") -> Config:
         omega_max=c.number("omega_max", 20.0, gt=0),
         arrive_position_m=arr.number("position_m", 0.02, gt=0),
         arrive_heading_rad=math.radians(arr.number("heading_deg", 3.0, gt=0, le=180)),
+        arrive_margin=arr.number("margin", 0.5, gt=0, le=1),
+        arrive_window_s=arr.number("window_s", 0.1, ge=0, le=5),
+        arrive_settle_s=arr.number("settle_s", 1.0, ge=0),
         hybrid=hyb.boolean("enabled", False),
         a_prime=hyb.number("a_prime", 10.0, gt=0),
         epsilon=hyb.number("epsilon", 0.05, gt=0),
@@ -164,6 +169,9 @@ def parse(data: Any, path: str = "<config>") -> Config:
         startup_timeout_s=lp.number("startup_timeout_s", 2.0, gt=0),
         mission_timeout_s=lp.number("mission_timeout_s", 60.0, gt=0),
         resume_after_stale=lp.boolean("resume_after_stale", True),
+        stall_window_s=lp.number("stall_window_s", 3.0, ge=0),
+        stall_progress_m=lp.number("stall_progress_m", 0.002, gt=0),
+        stall_progress_deg=lp.number("stall_progress_deg", 0.5, gt=0),
     )
     lp.done()
     og = top.section("outliers")
@@ -205,6 +213,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         queue_size=tn.integer("queue_size", 10000, ge=10),
     )
     tn.done()
+    plant = parse_plant(top.section("plant"))
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)
@@ -221,7 +230,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
-                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry)
+                  adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, plant=plant)
 
 
 class MultiConfigError(ConfigError):

@@ -7,6 +7,7 @@ can be tested on a simulated clock.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -21,6 +22,11 @@ class ControllerParams:
     omega_max: float = 20.0  # rad/s; bounds the feed-forward at saddles and near the goal
     arrive_position_m: float = 0.02
     arrive_heading_rad: float = math.radians(3.0)
+    # Arrival (see ArrivalRule): the mean errors over arrive_window_s inside margin × tolerance, or
+    # inside the tolerance for arrive_settle_s — a mission ends with margin, not at the edge.
+    arrive_margin: float = 0.5
+    arrive_window_s: float = 0.1
+    arrive_settle_s: float = 1.0
     hybrid: bool = False
     a_prime: float = 10.0  # switch parameter of the reverse region, a′ ≫ a
     epsilon: float = 0.05
@@ -63,6 +69,48 @@ class ReverseGuard:
         return self.sigma
 
 
+class ArrivalRule:
+    """When a mission has arrived, judged on the errors averaged over a short window (a single
+    noisy mocap frame must not end it) against two boxes: the *target*, margin × the tolerance,
+    ends the mission at once; the *tolerance* itself ends it only once the robot has stayed inside
+    for ``settle_s`` (it is creeping and will not reach the target soon). Either way the mission
+    ends inside the tolerance with margin, not on the first sample that touches its edge.
+    Times must increase; a repeated or earlier ``t`` starts a new window (a new run)."""
+
+    __slots__ = ("p", "window", "inside_since")
+
+    def __init__(self, params: ControllerParams):
+        self.p = params
+        self.window: collections.deque[tuple[float, float, float]] = collections.deque()
+        self.inside_since: float | None = None
+
+    def reset(self) -> None:
+        self.window.clear()
+        self.inside_since = None
+
+    def update(self, t: float, r: float, h: float) -> bool:
+        p, w = self.p, self.window
+        if w and t <= w[-1][0]:
+            self.reset()
+        w.append((t, r, h))
+        while w[0][0] < t - p.arrive_window_s:
+            w.popleft()
+        if r > 2.0 * p.arrive_position_m:  # far out: nothing to average (keeps the tick cheap)
+            self.inside_since = None
+            return False
+        n = len(w)
+        mr = sum(s[1] for s in w) / n
+        mh = sum(s[2] for s in w) / n
+        if mr > p.arrive_position_m or mh > p.arrive_heading_rad:
+            self.inside_since = None
+            return False
+        if mr <= p.arrive_margin * p.arrive_position_m and mh <= p.arrive_margin * p.arrive_heading_rad:
+            return True
+        if self.inside_since is None:
+            self.inside_since = t
+        return t - self.inside_since >= p.arrive_settle_s
+
+
 class Controller:
     """Eq. 5 / eq. 6 around a reference field. One instance per mission."""
 
@@ -70,6 +118,7 @@ class Controller:
         self.field = field
         self.p = params
         self.guard: ReverseGuard | None = None
+        self.arrival = ArrivalRule(params)
 
     def in_reverse_region(self, qx: float, qy: float, phi: float | None = None) -> bool:
         """R = { q : x · s_d(q; a′) > ε } in the goal frame."""
@@ -81,6 +130,7 @@ class Controller:
 
     def reset(self) -> None:
         self.guard = None
+        self.arrival.reset()
 
     def compute(self, x: float, y: float, theta: float, t: float) -> Command:
         p = self.p
@@ -88,7 +138,7 @@ class Controller:
         qx, qy = f.to_goal(x, y)
         th = wrap(theta - f.gtheta)
         r = math.hypot(qx, qy)
-        if r <= p.arrive_position_m and abs(th) <= p.arrive_heading_rad:
+        if self.arrival.update(t, r, abs(th)):
             return Command(0.0, 0.0, self.guard.sigma if self.guard else 1, 0.0, th, True, None)
 
         smp = f.sample(qx, qy)

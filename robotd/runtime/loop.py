@@ -23,7 +23,7 @@ from robotd.control.world import Pose, World
 from robotd.runtime.adapters import DeviceError, DriveSink, PoseSample, PoseSource
 from robotd.runtime.clock import Clock, TickSchedule
 from robotd.runtime.mission import Mission, State
-from robotd.runtime.monitors import FreeSpace, Monitor, Tick, default_monitors
+from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, default_monitors
 from robotd.runtime.outliers import OutlierGate
 from robotd.runtime.stats import LoopStats
 from robotd.telemetry.stages import StageTelemetry
@@ -37,6 +37,9 @@ class LoopParams:
     mission_timeout_s: float = 60.0
     stop_timeout_s: float = 2.0  # a sink that cannot confirm a stop by then is reported
     resume_after_stale: bool = True  # False: a stale pose aborts the mission instead of holding
+    stall_window_s: float = 3.0  # no progress for this long ends the mission "stalled" (0: never)
+    stall_progress_m: float = 0.002  # progress = the best distance improving by this much …
+    stall_progress_deg: float = 0.5  # … or the best heading error by this much
 
 
 @dataclass
@@ -46,7 +49,7 @@ class Progress:
     heading_error_deg: float
     sigma: int
     rate_hz: float
-    state: str
+    state: str  # what the loop is doing: running, "holding: <why>", or how the mission ended
 
 
 class ControlLoop:
@@ -89,7 +92,8 @@ class ControlLoop:
         self._prev = (0.0, 0.0)
         self._sigma = 1
         # the per-tick safety checks, in order; the first verdict wins
-        self.monitors: list[Monitor] = default_monitors(params, world) if monitors is None else list(monitors)
+        self.monitors: list[Monitor] = default_monitors(params, world, goal) if monitors is None else list(monitors)
+        self._holding = ""  # the hold verdict of the last tick ("" when it commanded the wheels)
 
     @property
     def min_clearance(self) -> float:
@@ -138,6 +142,11 @@ class ControlLoop:
                 except Exception:  # noqa: BLE001, S110 — closing after a failed open is best effort
                     pass
             return False
+        # the stall watchdog names commands below the drive's resolution when the drive has one
+        res = getattr(self.sink, "resolution", None)
+        for mon in self.monitors:
+            if isinstance(mon, Stall) and res is not None:
+                mon.resolution = res
         return True
 
     async def _stop_wheels(self) -> None:
@@ -173,9 +182,12 @@ class ControlLoop:
                 break
         for what in tick.events:
             self._event(now, what)
+        self._holding = ""
         if verdict is not None:
             if verdict.state is not None:
                 m.finish(verdict.state, verdict.reason, verdict.detail)
+            else:
+                self._holding = verdict.detail
             return None
         self.last_used = pose
         cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
@@ -293,7 +305,12 @@ class ControlLoop:
             d = math.hypot(p.x - self.goal.x, p.y - self.goal.y)
             h = math.degrees(wrap(p.theta - self.goal.theta))
         rate = self.stats.ticks / t if t > 0 else 0.0
-        return Progress(t, d, h, self._sigma, rate, self.mission.state.value)
+        m = self.mission
+        if m.state is State.RUNNING:
+            state = f"holding: {self._holding}" if self._holding else "running"
+        else:  # an ended mission shows its reason when that says more (stalled, timeout) than the state
+            state = m.reason if m.reason in ("stalled", "timeout") else m.state.value
+        return Progress(t, d, h, self._sigma, rate, state)
 
     def summary(self) -> dict:
         p = self.last_used or self.latest
