@@ -9,7 +9,11 @@ world:
 goal: {x: 0.0, y: 0.0, theta_deg: 0.0}
 start: {x: 0.5, y: 0.7, theta_deg: -90.0}
 field: {kappa: 2.0, a: 0.5}
-controller: {k1: 1.0, k2: 10.0}
+controller:
+  k1: 1.0
+  k2: 10.0
+  # end within 0.5 cm / 1° (aiming at half), the last step a turn in place; see configs/lab-s3.yaml
+  arrival: {position_m: 0.005, heading_deg: 1.0, margin: 0.5, align: true}
 limits:
   v_max: 1.0          # the paper's v = k1·tanh(‖q‖) never exceeds k1 = 1 m/s
   omega_max: 20.0

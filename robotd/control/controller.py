@@ -26,7 +26,15 @@ class ControllerParams:
     # inside the tolerance for arrive_settle_s — a mission ends with margin, not at the edge.
     arrive_margin: float = 0.5
     arrive_window_s: float = 0.1
-    arrive_settle_s: float = 1.0
+    arrive_settle_s: float = 2.0  # < the stall window: creeping inside the tolerance ends arrived
+    arrive_coast_s: float = 0.0  # the drive's spin-down: heading judged at rest, not at the stop
+    # Final alignment: once the position target is reached, turn in place to the goal heading
+    # (ω = −k2·heading error, v = 0) instead of following the field's reference there, which is
+    # singular at the goal (paper §6: the tangent of a circle through the robot and the goal).
+    arrive_align: bool = False
+    # its gain (1/s): low enough that the turn stays well damped behind an actuator lag
+    # (critically damped for a lag τ at 1/(4τ)), so it does not overshoot the goal heading
+    arrive_align_gain: float = 2.0
     hybrid: bool = False
     a_prime: float = 10.0  # switch parameter of the reverse region, a′ ≫ a
     epsilon: float = 0.05
@@ -73,34 +81,46 @@ class ArrivalRule:
     """When a mission has arrived, judged on the errors averaged over a short window (a single
     noisy mocap frame must not end it) against two boxes: the *target*, margin × the tolerance,
     ends the mission at once; the *tolerance* itself ends it only once the robot has stayed inside
-    for ``settle_s`` (it is creeping and will not reach the target soon). Either way the mission
-    ends inside the tolerance with margin, not on the first sample that touches its edge.
+    for ``settle_s`` (it is creeping and will not reach the target soon). The heading judged is the
+    one the robot will come to rest at: the error plus the commanded turn rate × ``coast_s`` (the
+    drive's spin-down after the stop). Either way the mission ends inside the tolerance with
+    margin, not on the first sample that touches its edge.
+
+    ``aligning`` says the position target is reached (and the tolerance not left since): with
+    ``align`` on, the controller then only turns the robot to the goal heading.
     Times must increase; a repeated or earlier ``t`` starts a new window (a new run)."""
 
-    __slots__ = ("p", "window", "inside_since")
+    __slots__ = ("p", "window", "inside_since", "aligning")
 
     def __init__(self, params: ControllerParams):
         self.p = params
         self.window: collections.deque[tuple[float, float, float]] = collections.deque()
         self.inside_since: float | None = None
+        self.aligning = False
 
     def reset(self) -> None:
         self.window.clear()
         self.inside_since = None
+        self.aligning = False
 
-    def update(self, t: float, r: float, h: float) -> bool:
+    def update(self, t: float, r: float, th: float, omega: float) -> bool:
         p, w = self.p, self.window
         if w and t <= w[-1][0]:
             self.reset()
-        w.append((t, r, h))
+        w.append((t, r, th))
         while w[0][0] < t - p.arrive_window_s:
             w.popleft()
         if r > 2.0 * p.arrive_position_m:  # far out: nothing to average (keeps the tick cheap)
             self.inside_since = None
+            self.aligning = False
             return False
         n = len(w)
         mr = sum(s[1] for s in w) / n
-        mh = sum(s[2] for s in w) / n
+        mh = abs(sum(s[2] for s in w) / n + omega * p.arrive_coast_s)
+        if mr <= p.arrive_margin * p.arrive_position_m:
+            self.aligning = True
+        elif mr > p.arrive_position_m:
+            self.aligning = False
         if mr > p.arrive_position_m or mh > p.arrive_heading_rad:
             self.inside_since = None
             return False
@@ -119,6 +139,7 @@ class Controller:
         self.p = params
         self.guard: ReverseGuard | None = None
         self.arrival = ArrivalRule(params)
+        self._omega = 0.0  # last commanded turn rate (the arrival rule predicts the rest heading)
 
     def in_reverse_region(self, qx: float, qy: float, phi: float | None = None) -> bool:
         """R = { q : x · s_d(q; a′) > ε } in the goal frame."""
@@ -131,6 +152,7 @@ class Controller:
     def reset(self) -> None:
         self.guard = None
         self.arrival.reset()
+        self._omega = 0.0
 
     def compute(self, x: float, y: float, theta: float, t: float) -> Command:
         p = self.p
@@ -138,8 +160,13 @@ class Controller:
         qx, qy = f.to_goal(x, y)
         th = wrap(theta - f.gtheta)
         r = math.hypot(qx, qy)
-        if self.arrival.update(t, r, abs(th)):
+        if self.arrival.update(t, r, th, self._omega):
+            self._omega = 0.0
             return Command(0.0, 0.0, self.guard.sigma if self.guard else 1, 0.0, th, True, None)
+        if p.arrive_align and self.arrival.aligning:
+            w = max(-p.omega_max, min(p.omega_max, -p.arrive_align_gain * th))
+            self._omega = w
+            return Command(0.0, w, self.guard.sigma if self.guard else 1, 0.0, th, False, None)
 
         smp = f.sample(qx, qy)
         sigma = 1
@@ -166,4 +193,5 @@ class Controller:
             k = p.omega_max / abs(omega)
             v *= k
             omega *= k
+        self._omega = omega
         return Command(v, omega, sigma, theta_d, err, False, smp)

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+from robotd.config.plant import PlantParams
 from robotd.control.angles import wrap
 from robotd.control.controller import Controller
+from robotd.control.limits import Limits
 from robotd.control.world import Pose, World
-from robotd.plant.unicycle import unicycle_step
+from robotd.plant.drive import DriveModel
+from robotd.plant.mocap import Mocap, SpikeModel
+from robotd.plant.robot import BaseModel, SimRobot, SimulatedTime
+from robotd.plant.wheels import Kinematics
 from robotd.runtime.adapters import PoseSample
+from robotd.runtime.loop import LoopParams
+from robotd.runtime.monitors import FreeSpace, Stall, Tick, default_monitors
+from robotd.runtime.outliers import GateParams, OutlierGate
 from robotd.telemetry.stages import StageTelemetry
 
 
@@ -50,6 +58,9 @@ class SimResult:
     duration_s: float
     trajectory: Trajectory
     detail: str = ""
+    measured: Pose | None = None  # the last pose the controller used, when it was not the true one
+    zero_commands: int = 0  # drive commands of 0 ticks while the loop asked for motion
+
 
     def summary(self) -> dict:
         return {
@@ -60,7 +71,9 @@ class SimResult:
             "heading_error_deg": self.heading_error_deg,
             "min_clearance_m": self.min_clearance_m,
             "duration_s": self.duration_s,
-        }
+        } | ({"detail": self.detail} if self.detail else {}) | ({} if self.measured is None else {
+            "measured_pose": {"x": self.measured.x, "y": self.measured.y,
+                              "theta_deg": math.degrees(self.measured.theta)}})
 
 
 def pose_errors(goal: Pose, x: float, y: float, th: float) -> tuple[float, float]:
@@ -70,51 +83,138 @@ def pose_errors(goal: Pose, x: float, y: float, th: float) -> tuple[float, float
 
 def simulate(
     world: World, goal: Pose, start: Pose, controller: Controller, dt: float, duration_s: float,
-    telemetry: StageTelemetry | None = None,
+    telemetry: StageTelemetry | None = None, *, limits: Limits | None = None, plant: PlantParams | None = None,
+    kinematics: Kinematics | None = None, gate: GateParams | None = None, loop: LoopParams | None = None,
+    seed: int = 0,
 ) -> SimResult:
-    """Run the controller against the ideal unicycle with a zero-order hold of period dt.
+    """Run the controller at period dt against a simulated robot, as the daemon would.
 
-    A collision (clearance ≤ 0) ends the run as a fault: the field is undefined
+    Defaults (no limits, ideal plant, no monitors): the ideal unicycle with a zero-order hold and
+    the true pose at every tick — the paper's model. ``limits`` applies the daemon's command
+    limits; ``plant`` a hardware-like robot (``robotd.config.plant``: the drive's ticks with
+    sub-tick diffusion and the serial line's command rate, latency, lag, slip, mocap frames with
+    noise and spikes through the outlier gate ``gate``); ``loop`` runs the daemon's safety
+    monitors (stall watchdog, stale pose, free space) with the mission timeout ``duration_s``.
+
+    A collision of the true pose (clearance ≤ 0) ends the run as a fault: the field is undefined
     beyond the boundaries, and a real robot would have hit something.
     """
+    plant = plant or PlantParams()
+    clock = SimulatedTime()
+    robot = SimRobot(clock, start.x, start.y, start.theta, BaseModel(plant.lag_s, plant.slip, plant.latency_s))
+    if plant.quantise and kinematics is None:
+        kinematics = Kinematics()
+    drive = DriveModel(robot, clock, kinematics if plant.quantise else None, plant.baud, plant.subtick)
+    mocap = None
+    if plant.mocap_rate_hz > 0:
+        mocap = Mocap(robot.pose, plant.noise_m, plant.noise_deg, SpikeModel() if plant.spikes else None,
+                      seed if plant.seed is None else plant.seed)
+    og = OutlierGate(gate) if (gate is not None and mocap is not None) else None
+    monitors = default_monitors(replace(loop, mission_timeout_s=duration_s), world, goal) if loop else []
+    for mon in monitors:
+        if isinstance(mon, Stall):
+            mon.resolution = drive.resolution
+    free = next((m for m in monitors if isinstance(m, FreeSpace)), None)
+
     x, y, th = start.x, start.y, start.theta
     traj = Trajectory()
     min_clear = world.clearance(x, y)
     steps = int(round(duration_s / dt))
-    reason = "timeout"
-    detail = ""
+    reason, detail = "timeout", ""
     t = 0.0
     controller.reset()
     tel = telemetry
     if tel is not None:
         tel.mission(0.0, 0.0, "running")
+    latest: PoseSample | None = None
+    frame = 0  # mocap frames are at frame / rate, on simulated time
+    prev = (0.0, 0.0)
+    moving = False
+    used: PoseSample | None = None
+
+    def run_plant_until(t_end: float) -> None:
+        nonlocal latest, frame
+        while True:
+            tm = frame / plant.mocap_rate_hz if mocap is not None else math.inf
+            td = drive.next_event()
+            td = math.inf if td is None else td
+            if min(tm, td) > t_end:
+                break
+            if td <= tm:
+                drive.run_until(td)
+                continue
+            clock.t = max(clock.t, tm)
+            mx, my, mth, _ = mocap.measure()
+            sample = PoseSample(tm, mx, my, mth)
+            ok = og.update(sample) if og is not None else sample
+            if tel is not None:
+                tel.pose(sample, None if og is None else ok is not None)
+            if ok is not None:
+                latest = ok
+            frame += 1
+        clock.t = max(clock.t, t_end)
+
     for i in range(steps + 1):
         t = i * dt
-        cmd = controller.compute(x, y, th, t)
-        traj.append(t, x, y, th, cmd.v, cmd.omega, cmd.sigma)
+        run_plant_until(t)
+        x, y, th = robot.pose()
+        if i > 0:
+            c = world.clearance(x, y)
+            min_clear = min(min_clear, c)
+            if c <= 0.0:
+                reason, detail = "fault", f"collision at ({x:.3f}, {y:.3f})"
+                traj.append(t, x, y, th, 0.0, 0.0, traj.sigma[-1] if traj.sigma else 1)
+                break
+        if mocap is None:
+            latest = PoseSample(t, x, y, th)
+            if tel is not None:
+                tel.pose(latest, None)
+        verdict = None
+        for mon in monitors:
+            verdict = mon.check(Tick(t, t, latest, prev))
+            if verdict is not None:
+                break
+        cmd = None
+        if verdict is None and latest is not None:
+            used = latest
+            cmd = controller.compute(latest.x, latest.y, latest.theta, t)
+        state = "running"
+        if verdict is not None and verdict.state is not None:
+            reason, detail = verdict.reason, verdict.detail
+            state = verdict.state.value
+        elif cmd is not None and cmd.arrived:
+            reason, state = "arrived", "arrived"
+        commanded = cmd is not None and not cmd.arrived
+        v = w = 0.0
+        if commanded:
+            v, w = limits.apply(cmd.v, cmd.omega, *prev, dt) if limits is not None else (cmd.v, cmd.omega)
+            drive.request(t, v, w)
+            moving = True
+        elif moving:
+            drive.stop(t)
+            moving = False
+        traj.append(t, x, y, th, v, w, cmd.sigma if cmd is not None else (traj.sigma[-1] if traj.sigma else 1))
         if tel is not None:
-            pose = PoseSample(t, x, y, th)
-            tel.pose(pose, None)
-            tel.tick(i, t, t, 0.0, 0.0, 0.0, "arrived" if cmd.arrived else "running", not cmd.arrived)
-            if not cmd.arrived:
-                prev = (traj.v[-2], traj.omega[-2]) if len(traj.v) > 1 else (0.0, 0.0)
-                tel.cmd(i, t, t, pose, cmd, cmd.v, cmd.omega, prev)
+            tel.tick(i, t, t, 0.0, 0.0, 0.0 if latest is None else t - latest.t, state, commanded)
+            if commanded:
+                tel.cmd(i, t, t, latest, cmd, v, w, prev)
             tel.periodic(t, None, lambda: {})
-        if cmd.arrived:
-            reason = "arrived"
+        prev = (v, w)
+        if state != "running":
             break
-        if i == steps:
-            break
-        x, y, th = unicycle_step(x, y, th, cmd.v, cmd.omega, dt)
-        c = world.clearance(x, y)
-        min_clear = min(min_clear, c)
-        if c <= 0.0:
-            reason, detail = "fault", f"collision at ({x:.3f}, {y:.3f})"
-            t = (i + 1) * dt
-            traj.append(t, x, y, th, 0.0, 0.0, cmd.sigma)
-            break
+    if moving:
+        drive.stop(t)
+    drive.run_until(t + 1.0)  # the stop's characters reach the board (the clock is not read after this)
+    rest = robot.at_rest()  # where the true robot stops once its wheels have spun down
+    if free is not None:
+        min_clear = min(min_clear, free.min_clearance)
+    x, y, th = rest
     pe, he = pose_errors(goal, x, y, th)
     if tel is not None:
-        state = {"arrived": "arrived", "timeout": "aborted"}.get(reason, "faulted")
+        state = {"arrived": "arrived", "timeout": "aborted", "stalled": "aborted"}.get(reason, "faulted")
         tel.mission(t, t, state, reason, detail)
-    return SimResult(reason == "arrived", reason, Pose(x, y, th), pe, he, min_clear, t, traj, detail)
+    res = SimResult(reason == "arrived", reason, Pose(x, y, th), pe, he, min_clear, t, traj, detail)
+    if used is not None and not plant.ideal:
+        res.measured = Pose(used.x, used.y, used.theta)
+    res.zero_commands = drive.zero_commands
+    return res

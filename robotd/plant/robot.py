@@ -72,6 +72,16 @@ class SimRobot:
         self.advance()
         return self.x, self.y, self.theta
 
+    def at_rest(self) -> tuple[float, float, float]:
+        """Where the robot comes to rest under the commands it has (after a stop: once its wheels
+        have spun down), without moving the clock: the true final pose of a run."""
+        self.advance()
+        ghost = SimRobot(SimulatedTime(self.t), self.x, self.y, self.theta, self.model)
+        ghost.cmd, ghost.actual, ghost._delayed = self.cmd, self.actual, collections.deque(self._delayed)
+        horizon = self.model.latency_s + 12.0 * self.model.lag_s  # e^−12: below a micrometre here
+        ghost.clock.t = self.t + horizon
+        return ghost.pose()
+
 
 class SimulatedTime:
     """A clock that only moves when told to: the time base of `robotd sim`'s plant."""
