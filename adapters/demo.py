@@ -1,19 +1,27 @@
 """The hardware-in-the-loop demo: one simulated robot behind both the mock CoroWare
 firmware (on a pseudo-terminal) and a Vicon-style emitter (on loopback UDP); the
-daemon runs with the real ``vicon_udp`` source and the real ``coroware_serial`` sink."""
+daemon runs with the real ``vicon_udp`` source and the real ``coroware_serial`` sink.
+
+The robot is the config's plant read over the ``hardware`` preset (``robotd.config.plant``):
+actuator lag, skid slip and latency in :class:`~robotd.plant.robot.SimRobot`, mocap noise and
+spikes in :class:`~robotd.plant.mocap.Mocap` — the models `robotd sim --plant hardware` uses."""
 
 from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 from robotd.config import Config
-from robotd.config.schema import ConfigError
-from robotd.plant.robot import SimRobot
+from robotd.config.plant import PlantParams, kinematics_options, with_preset
+from robotd.config.schema import ConfigError, Node
+from robotd.plant.mocap import Mocap, SpikeModel
+from robotd.plant.robot import BaseModel, SimRobot
+from robotd.plant.wheels import Kinematics
 from robotd.runtime import assemble as runtime
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
@@ -21,25 +29,39 @@ from robotd_adapters.coroware_mock import MockFirmware
 from robotd_adapters.vicon_emit import Faults, ViconEmitter
 
 
-async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
+def demo_plant(cfg: Config) -> PlantParams:
+    """The demo's robot: the config's plant section over the hardware-like preset."""
+    return with_preset(cfg.raw.get("plant"), "hardware")
+
+
+async def run_demo(cfg: Config, baud: int | None = None, faults: Faults | None = None,
                    on_progress: Callable[[Progress], None] | None = None,
                    on_ready: Callable[[MockFirmware, ControlLoop], None] | None = None,
-                   log_dir: Path | None = None) -> tuple[ControlLoop, MockFirmware, int | None]:
-    """Run the demo; with ``log_dir`` the run is also published on Zenoh and recorded to MCAP there."""
+                   log_dir: Path | None = None, plant: PlantParams | None = None,
+                   spikes: bool | None = None) -> tuple[ControlLoop, MockFirmware, int | None]:
+    """Run the demo; with ``log_dir`` the run is also published on Zenoh and recorded to MCAP there.
+    ``plant`` defaults to :func:`demo_plant`; ``baud`` to the plant's (19200 if it has none);
+    ``spikes`` overrides the plant's mocap spikes. The robot is ``loop.robot`` afterwards."""
     clock = ScaledClock()
     assert cfg.start is not None
-    robot = SimRobot(clock, cfg.start.x, cfg.start.y, cfg.start.theta)
+    plant = plant or demo_plant(cfg)
+    if spikes is not None:
+        plant = replace(plant, spikes=spikes)
+    baud = baud or plant.baud or 19200
+    robot = SimRobot(clock, cfg.start.x, cfg.start.y, cfg.start.theta,
+                     BaseModel(plant.lag_s, plant.slip, plant.latency_s))
     drive = {k: v for k, v in cfg.drive.items() if k != "type"} if cfg.drive.get("type") == "coroware_serial" else {}
     cfg = replace(cfg, drive={**drive, "type": "coroware_serial", "port": "(mock)", "baud": baud},
                   pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": cfg.robot_id})
-    from robotd.config.schema import Node
-    from robotd_adapters.coroware import kinematics
-
-    kin = kinematics(Node({k: v for k, v in cfg.drive.items() if k not in ("type", "port", "baud")}, "drive"))
+    kin = Kinematics(**kinematics_options(Node({k: v for k, v in cfg.drive.items()
+                                                if k not in ("type", "port", "baud")}, "drive")))
+    mocap = Mocap(robot.pose, plant.noise_m, plant.noise_deg, SpikeModel() if plant.spikes else None,
+                  cfg.sim.seed if plant.seed is None else plant.seed)
     fw = MockFirmware(robot, kin, baud)
     await fw.start()
     cfg = replace(cfg, drive={**cfg.drive, "port": fw.path})
     loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
+    loop.robot, loop.plant, loop.mocap = robot, plant, mocap
     if log_dir is not None:
         tel = replace(cfg.telemetry, log_dir=str(log_dir))
         try:
@@ -50,9 +72,9 @@ async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
 
     async def emit() -> None:
         await src.opened.wait()
-        em = ViconEmitter(robot.pose, cfg.robot_id, ("127.0.0.1", src.bound[1]), faults)
+        em = ViconEmitter(mocap.pose, cfg.robot_id, ("127.0.0.1", src.bound[1]), faults)
         try:
-            await em.run(clock, 100.0)
+            await em.run(clock, plant.mocap_rate_hz or 100.0)
         finally:
             em.close()
 
@@ -66,6 +88,19 @@ async def run_demo(cfg: Config, baud: int = 19200, faults: Faults | None = None,
         fw.close()
         loop.log_path = runtime.detach_telemetry(loop)
     return loop, fw, code
+
+
+def true_pose_summary(loop: ControlLoop, goal) -> dict:  # noqa: ANN001 — a Pose
+    """What the demo knows and a robot does not: where the simulated robot really came to rest."""
+    x, y, th = loop.robot.at_rest()
+    dx, dy = x - goal.x, y - goal.y
+    dth = math.atan2(math.sin(th - goal.theta), math.cos(th - goal.theta))
+    p = loop.plant
+    return {"true_pose": {"x": x, "y": y, "theta_deg": math.degrees(th)},
+            "true_position_error_m": math.hypot(dx, dy), "true_heading_error_deg": abs(math.degrees(dth)),
+            "plant": {"model": p.model, "lag_s": p.lag_s, "slip": p.slip, "latency_s": p.latency_s,
+                      "mocap_rate_hz": p.mocap_rate_hz or 100.0, "noise_m": p.noise_m, "noise_deg": p.noise_deg,
+                      "spikes": p.spikes, "spiked_frames": loop.mocap.spiked}}
 
 
 def write_serial_log(out_dir: Path, robot_id: str, summary: dict, fw: MockFirmware) -> Path:

@@ -24,7 +24,7 @@ controller:
   k1: 0.5
   k2: 5.0
   # Ten times better than the paper's ~12° (§6): end within 1 cm / 1°, aiming at half of that
-  # (margin 0.5), the last step a slow turn in place to the goal heading (align).
-  arrival: {position_m: 0.01, heading_deg: 1.0, margin: 0.5, align: true}
+  # (margin 0.5), the last few cm along the goal's axis, heading locked on (final_radius_m).
+  arrival: {position_m: 0.01, heading_deg: 1.0, margin: 0.5, final_radius_m: 0.03}
 limits: {v_max: 0.5, omega_max: 3.0, accel_max: 1.0, alpha_max: 8.0}
 sim: {dt: 0.01, duration_s: 60.0}

@@ -12,8 +12,8 @@ field: {kappa: 2.0, a: 0.5}
 controller:
   k1: 1.0
   k2: 10.0
-  # end within 0.5 cm / 1° (aiming at half), the last step a turn in place; see configs/lab-s3.yaml
-  arrival: {position_m: 0.005, heading_deg: 1.0, margin: 0.5, align: true}
+  # end within 0.5 cm / 1° (aiming at half), the last 2 cm along the goal's axis; see configs/lab-s3.yaml
+  arrival: {position_m: 0.005, heading_deg: 1.0, margin: 0.5, final_radius_m: 0.02}
 limits:
   v_max: 1.0          # the paper's v = k1·tanh(‖q‖) never exceeds k1 = 1 m/s
   omega_max: 20.0

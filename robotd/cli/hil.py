@@ -73,43 +73,52 @@ def vicon_emit(
 @app.command()
 def demo(
     config: Annotated[Path, typer.Argument(help="Scenario (world, goal, start, gains).")] = Path("configs/sim.yaml"),
-    baud: Annotated[int, typer.Option(help="Baud rate of the mock serial line.")] = 19200,
+    baud: Annotated[int | None, typer.Option(help="Baud rate of the mock serial line [default: the plant's, "
+                                                  "19200].", show_default=False)] = None,
     out_dir: Annotated[Path, typer.Option(help="Where the log goes.")] = Path("logs"),
-    spikes: Annotated[bool, typer.Option(help="Mocap spikes as in the paper's Fig. 9: a start-up burst and "
-                                              "0.5 % of frames; the outlier gate must reject them.")] = True,
+    spikes: Annotated[bool | None, typer.Option("--spikes/--no-spikes", show_default=False,
+                                                help="Mocap spikes as in the paper's Fig. 9: a start-up burst and "
+                                                     "0.5 % of frames; the outlier gate must reject them "
+                                                     "[default: the plant's, on].")] = None,
     as_json: JsonOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress line.")] = False,
 ) -> None:
     """Hardware-in-the-loop demo, in real time: mock CoroWare firmware on a pseudo-terminal and a
     Vicon-style emitter on loopback, both driven by one simulated robot, and the daemon with the
-    real vicon_udp source and coroware_serial sink. Exit codes as `robotd run`."""
+    real vicon_udp source and coroware_serial sink. The robot is hardware-like (actuator lag, skid
+    slip, mocap noise and spikes: the config's plant section over the hardware preset); the summary
+    gives its true final pose beside the measured one. Exit codes as `robotd run`."""
     import asyncio
 
-    from robotd_adapters.demo import run_demo, write_serial_log
+    from robotd_adapters.demo import demo_plant, run_demo, true_pose_summary, write_serial_log
 
     cfg = load_config(config)
     if cfg.start is None:
         raise fail(f"{config}: start: missing (the simulated robot needs a start pose)")
-    if baud < 300:
+    if baud is not None and baud < 300:
         raise fail(f"--baud: expected at least 300, got {baud}")
     progress = ProgressLine(not quiet)
     try:
-        from robotd_adapters.vicon_emit import Faults
-
-        faults = Faults(spike_prob=0.005, startup_burst=10) if spikes else None
-        loop, fw, sig = asyncio.run(run_demo(cfg, baud, faults=faults, on_progress=progress, log_dir=out_dir))
+        plant = demo_plant(cfg)
+        baud = baud or plant.baud or 19200
+        loop, fw, sig = asyncio.run(run_demo(cfg, baud, on_progress=progress, log_dir=out_dir, plant=plant,
+                                             spikes=spikes))
     except ConfigError as e:
         raise fail(str(e)) from None
     summary = loop.summary()
+    summary.update(true_pose_summary(loop, cfg.goal))
     summary["log"] = loop.log_path
     summary["serial_log"] = str(write_serial_log(out_dir, cfg.robot_id, summary, fw))
     if as_json:
         typer.echo(json.dumps(summary))
     else:
         d = summary["drive"] if "drive" in summary else {}
+        measured = (f"measured errors {summary['position_error_m'] * 100:.2f} cm, {summary['heading_error_deg']:.2f}°"
+                    if summary["position_error_m"] is not None else "no pose measured")
         typer.echo(f"{summary['reason']}{' — ' + summary['detail'] if 'detail' in summary else ''} after "
-                   f"{summary['duration_s']:.2f} s; errors {summary['position_error_m'] * 100:.2f} cm, "
-                   f"{summary['heading_error_deg']:.2f}°; {summary['pose'].get('rejected', 0)} mocap poses "
+                   f"{summary['duration_s']:.2f} s; true errors {summary['true_position_error_m'] * 100:.2f} cm, "
+                   f"{summary['true_heading_error_deg']:.2f}° ({measured}); "
+                   f"{summary['pose'].get('rejected', 0)} mocap poses "
                    f"rejected; {len(fw.received)} serial commands at {baud} baud; "
                    f"wheels {'stopped' if summary['stopped'] else 'NOT CONFIRMED STOPPED'}\n"
                    f"  log: {summary['log']} (MCAP; `robotd plot` it)\n  serial: {summary['serial_log']}"

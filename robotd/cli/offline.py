@@ -18,6 +18,7 @@ from robotd.cli.common import (
     load_config,
     stamp,
 )
+from robotd.config.schema import ConfigError
 
 
 @app.command()
@@ -25,24 +26,35 @@ def sim(
     config: ConfigArg,
     out_dir: Annotated[Path, typer.Option(help="Where the CSV trajectory and PNG figure go.")] = Path("logs"),
     plot: Annotated[bool, typer.Option(help="Write the PNG figure.")] = True,
+    plant: Annotated[str | None, typer.Option(
+        help="ideal | hardware: the plant preset under the config's plant section (default: the config's "
+             "plant.model, else ideal). hardware predicts `robotd demo` and the CoroBot.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Simulate the configured mission on an ideal unicycle, as fast as possible.
+    """Simulate the configured mission as fast as possible, with the daemon's limits and safety monitors,
+    on the config's plant (default: an ideal unicycle; see the plant section of configs/annotated.yaml).
 
     Writes <out-dir>/sim-<robot>-<UTC>.csv (t,x,y,theta,v,omega; world frame) and a
     PNG of the path over the φ contours with x, y, θ against time.
     Exit 0 arrived, 1 not arrived, 2 bad config or usage.
     """
-    from robotd.offline.sim import simulate
+    from robotd.offline.sim import simulate_config
 
     cfg = load_config(config)
     if cfg.start is None:
         raise fail(f"{config}: start: missing (required by `robotd sim`)")
+    from robotd.config.plant import PRESETS, with_preset
     from robotd.runtime.assemble import log_metadata
     from robotd.telemetry.bus import key
     from robotd.telemetry.recorder import McapLog
     from robotd.telemetry.stages import StageTelemetry
 
+    if plant is not None and plant not in PRESETS:
+        raise fail(f"--plant: expected one of {', '.join(PRESETS)}, got {plant!r}")
+    try:
+        plant_p = with_preset(cfg.raw.get("plant"), plant) if plant else cfg.plant
+    except ConfigError as e:
+        raise fail(str(e)) from None
     ctl = cfg.make_controller()
     out_dir.mkdir(parents=True, exist_ok=True)
     base = out_dir / f"sim-{cfg.robot_id}-{stamp()}"
@@ -55,12 +67,13 @@ def sim(
 
     tel = StageTelemetry(emit, cfg.world, cfg.goal, 0.0)
     try:
-        res = simulate(cfg.world, cfg.goal, cfg.start, ctl, cfg.sim.dt, cfg.sim.duration_s, tel)
+        res = simulate_config(cfg, plant_p, tel)
     finally:
         log.close()
     csv = base.with_suffix(".csv")
     res.trajectory.write_csv(str(csv))
     summary = res.summary()
+    summary["plant"] = plant_p.model if plant_p == with_preset({"model": plant_p.model}, plant_p.model) else "custom"
     summary["trajectory_csv"] = str(csv)
     summary["log"] = str(log.path)
     if plot:

@@ -19,7 +19,6 @@ from robotd.config.schema import ConfigError, Node
 class PlantParams:
     model: str = "ideal"
     quantise: bool = False  # the drive's integer ticks per PID period (the drive section's kinematics)
-    subtick: bool = True  # sub-tick error diffusion of the quantisation (as the coroware_serial sink)
     baud: int = 0  # serial line: a command takes 10 bits/char at this rate (0: every tick, instantly)
     latency_s: float = 0.0  # command → wheels, on top of the line's transmission time
     lag_s: float = 0.0  # first-order actuator (wheel PID) time constant
@@ -36,7 +35,7 @@ class PlantParams:
 
 
 IDEAL = PlantParams()
-HARDWARE = PlantParams(model="hardware", quantise=True, subtick=True, baud=19200, latency_s=0.0, lag_s=0.15,
+HARDWARE = PlantParams(model="hardware", quantise=True, baud=19200, latency_s=0.0, lag_s=0.15,
                        slip=0.3, mocap_rate_hz=100.0, noise_m=0.001, noise_deg=0.3, spikes=True)
 PRESETS = {"ideal": IDEAL, "hardware": HARDWARE}
 
@@ -47,7 +46,6 @@ def parse_plant(n: Node, default: str = "ideal") -> PlantParams:
     p = PlantParams(
         model=base.model,
         quantise=n.boolean("quantise", base.quantise),
-        subtick=n.boolean("subtick", base.subtick),
         baud=n.integer("baud", base.baud, ge=0),
         latency_s=n.number("latency_s", base.latency_s, ge=0, le=1),
         lag_s=n.number("lag_s", base.lag_s, ge=0, le=5),
@@ -99,5 +97,13 @@ def drive_kinematics_options(drive: dict) -> dict:
     return kinematics_options(Node({k: v for k, v in drive.items() if k in KINEMATICS_KEYS}, "drive"))
 
 
+def drive_subtick(drive: dict) -> bool:
+    """Whether the config's drive sends sub-tick commands (``coroware_serial``'s ``subtick``, default on);
+    the hardware-like plant models the same drive."""
+    if drive.get("type") != "coroware_serial":
+        return True
+    return Node({"subtick": drive.get("subtick", True)}, "drive").boolean("subtick")
+
+
 __all__ = ["PlantParams", "IDEAL", "HARDWARE", "parse_plant", "with_preset", "kinematics_options",
-           "drive_kinematics_options"]
+           "drive_kinematics_options", "drive_subtick"]

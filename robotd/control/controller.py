@@ -28,13 +28,12 @@ class ControllerParams:
     arrive_window_s: float = 0.1
     arrive_settle_s: float = 2.0  # < the stall window: creeping inside the tolerance ends arrived
     arrive_coast_s: float = 0.0  # the drive's spin-down: heading judged at rest, not at the stop
-    # Final alignment: once the position target is reached, turn in place to the goal heading
-    # (ω = −k2·heading error, v = 0) instead of following the field's reference there, which is
-    # singular at the goal (paper §6: the tangent of a circle through the robot and the goal).
-    arrive_align: bool = False
-    # its gain (1/s): low enough that the turn stays well damped behind an actuator lag
-    # (critically damped for a lag τ at 1/(4τ)), so it does not overshoot the goal heading
-    arrive_align_gain: float = 2.0
+    # Final approach (FinalApproach): within this distance of the goal (0: never) the robot stops
+    # following the field's heading reference — singular at the goal (paper §6), where position
+    # noise of σ swings it by ~2σ/r rad — and drives along the goal's x-axis, heading locked on.
+    final_radius_m: float = 0.0
+    # its gain (1/s): low enough to stay well damped behind an actuator lag τ (critical at 1/(4τ))
+    final_gain: float = 2.0
     hybrid: bool = False
     a_prime: float = 10.0  # switch parameter of the reverse region, a′ ≫ a
     epsilon: float = 0.05
@@ -86,22 +85,22 @@ class ArrivalRule:
     drive's spin-down after the stop). Either way the mission ends inside the tolerance with
     margin, not on the first sample that touches its edge.
 
-    ``aligning`` says the position target is reached (and the tolerance not left since): with
-    ``align`` on, the controller then only turns the robot to the goal heading.
+    ``final`` says the robot is in its final approach: the mean distance came within
+    ``final_radius_m`` and has not left twice that since.
     Times must increase; a repeated or earlier ``t`` starts a new window (a new run)."""
 
-    __slots__ = ("p", "window", "inside_since", "aligning")
+    __slots__ = ("p", "window", "inside_since", "final")
 
     def __init__(self, params: ControllerParams):
         self.p = params
         self.window: collections.deque[tuple[float, float, float]] = collections.deque()
         self.inside_since: float | None = None
-        self.aligning = False
+        self.final = False
 
     def reset(self) -> None:
         self.window.clear()
         self.inside_since = None
-        self.aligning = False
+        self.final = False
 
     def update(self, t: float, r: float, th: float, omega: float) -> bool:
         p, w = self.p, self.window
@@ -110,17 +109,17 @@ class ArrivalRule:
         w.append((t, r, th))
         while w[0][0] < t - p.arrive_window_s:
             w.popleft()
-        if r > 2.0 * p.arrive_position_m:  # far out: nothing to average (keeps the tick cheap)
+        if r > 2.0 * max(p.arrive_position_m, p.final_radius_m):  # far out: keeps the tick cheap
             self.inside_since = None
-            self.aligning = False
+            self.final = False
             return False
         n = len(w)
         mr = sum(s[1] for s in w) / n
         mh = abs(sum(s[2] for s in w) / n + omega * p.arrive_coast_s)
-        if mr <= p.arrive_margin * p.arrive_position_m:
-            self.aligning = True
-        elif mr > p.arrive_position_m:
-            self.aligning = False
+        if mr <= p.final_radius_m:
+            self.final = True
+        elif mr > 2.0 * p.final_radius_m:
+            self.final = False
         if mr > p.arrive_position_m or mh > p.arrive_heading_rad:
             self.inside_since = None
             return False
@@ -129,6 +128,23 @@ class ArrivalRule:
         if self.inside_since is None:
             self.inside_since = t
         return t - self.inside_since >= p.arrive_settle_s
+
+
+def final_approach(qx: float, qy: float, th: float, p: ControllerParams) -> tuple[float, float, float]:
+    """(v, ω, heading reference) near the goal, in the goal frame: drive along the x-axis onto the
+    goal (v = −g·qx, reversing after an overshoot, |v| ≤ k1 tanh r) with the heading held on the
+    goal's, tilted back towards the axis only when the lateral error exceeds a quarter of the
+    position target (a dead zone: inside it the heading wins). The dipole field brings the robot
+    in tangent to the axis, so the lateral error it arrives with is ~r²/2R, far below that."""
+    g = p.final_gain
+    v = -g * qx
+    vmax = p.k1 * math.tanh(math.hypot(qx, qy))
+    v = max(-vmax, min(vmax, v))
+    dz = 0.25 * p.arrive_margin * p.arrive_position_m * 2.0
+    ey = math.copysign(max(0.0, abs(qy) - dz), qy)
+    ref = -math.copysign(1.0, v if v else 1.0) * math.atan(ey / max(p.final_radius_m, 1e-9))
+    w = max(-p.omega_max, min(p.omega_max, -g * wrap(th - ref)))
+    return v, w, ref
 
 
 class Controller:
@@ -163,10 +179,10 @@ class Controller:
         if self.arrival.update(t, r, th, self._omega):
             self._omega = 0.0
             return Command(0.0, 0.0, self.guard.sigma if self.guard else 1, 0.0, th, True, None)
-        if p.arrive_align and self.arrival.aligning:
-            w = max(-p.omega_max, min(p.omega_max, -p.arrive_align_gain * th))
+        if self.arrival.final:
+            v, w, ref = final_approach(qx, qy, th, p)
             self._omega = w
-            return Command(0.0, w, self.guard.sigma if self.guard else 1, 0.0, th, False, None)
+            return Command(v, w, self.guard.sigma if self.guard else 1, ref, wrap(th - ref), False, None)
 
         smp = f.sample(qx, qy)
         sigma = 1

@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from robotd.config.plant import PlantParams
+from robotd.config import Config
+from robotd.config.plant import PlantParams, drive_kinematics_options, drive_subtick
 from robotd.control.angles import wrap
 from robotd.control.controller import Controller
 from robotd.control.limits import Limits
@@ -85,7 +86,7 @@ def simulate(
     world: World, goal: Pose, start: Pose, controller: Controller, dt: float, duration_s: float,
     telemetry: StageTelemetry | None = None, *, limits: Limits | None = None, plant: PlantParams | None = None,
     kinematics: Kinematics | None = None, gate: GateParams | None = None, loop: LoopParams | None = None,
-    seed: int = 0,
+    seed: int = 0, subtick: bool = True,
 ) -> SimResult:
     """Run the controller at period dt against a simulated robot, as the daemon would.
 
@@ -93,7 +94,8 @@ def simulate(
     the true pose at every tick — the paper's model. ``limits`` applies the daemon's command
     limits; ``plant`` a hardware-like robot (``robotd.config.plant``: the drive's ticks with
     sub-tick diffusion and the serial line's command rate, latency, lag, slip, mocap frames with
-    noise and spikes through the outlier gate ``gate``); ``loop`` runs the daemon's safety
+    noise and spikes through the outlier gate ``gate``; ``subtick``: the drive's sub-tick commands);
+    ``loop`` runs the daemon's safety
     monitors (stall watchdog, stale pose, free space) with the mission timeout ``duration_s``.
 
     A collision of the true pose (clearance ≤ 0) ends the run as a fault: the field is undefined
@@ -104,7 +106,7 @@ def simulate(
     robot = SimRobot(clock, start.x, start.y, start.theta, BaseModel(plant.lag_s, plant.slip, plant.latency_s))
     if plant.quantise and kinematics is None:
         kinematics = Kinematics()
-    drive = DriveModel(robot, clock, kinematics if plant.quantise else None, plant.baud, plant.subtick)
+    drive = DriveModel(robot, clock, kinematics if plant.quantise else None, plant.baud, subtick)
     mocap = None
     if plant.mocap_rate_hz > 0:
         mocap = Mocap(robot.pose, plant.noise_m, plant.noise_deg, SpikeModel() if plant.spikes else None,
@@ -218,3 +220,13 @@ def simulate(
         res.measured = Pose(used.x, used.y, used.theta)
     res.zero_commands = drive.zero_commands
     return res
+
+
+def simulate_config(cfg: Config, plant: PlantParams | None = None, telemetry: StageTelemetry | None = None,
+                    start: Pose | None = None, seed: int | None = None) -> SimResult:
+    """`robotd sim` of a config: its limits, monitors, outlier gate, drive kinematics and plant
+    (``plant`` overrides the config's), from ``start`` (default the config's)."""
+    return simulate(cfg.world, cfg.goal, start or cfg.start, cfg.make_controller(), cfg.sim.dt, cfg.sim.duration_s,
+                    telemetry, limits=cfg.limits, plant=plant or cfg.plant,
+                    kinematics=Kinematics(**drive_kinematics_options(cfg.drive)), gate=cfg.outliers, loop=cfg.loop,
+                    seed=cfg.sim.seed if seed is None else seed, subtick=drive_subtick(cfg.drive))
