@@ -262,8 +262,11 @@ class CorowareSerialSink:
                 "resolution": {**self.kin.resolution(), "subtick": self.subtick.enabled}}
 
     @property
-    def resolution(self) -> tuple[float, float]:
-        """(m/s, rad/s) per tick: the stall monitor names commands below it."""
+    def command_floor(self) -> tuple[float, float] | None:
+        """(m/s, rad/s) per tick when commands below half of it are lost to rounding (sub-tick off):
+        the stall monitor names them; None when sub-tick commands deliver them."""
+        if self.subtick.enabled:
+            return None
         r = self.kin.resolution()
         return r["m_per_s_per_tick"], r["rad_per_s_per_tick"]
 

@@ -136,7 +136,7 @@ def parse(data: Any, path: str = "<config>") -> Config:
         omega_max=c.number("omega_max", 20.0, gt=0),
         arrive_position_m=arr.number("position_m", 0.02, gt=0),
         arrive_heading_rad=math.radians(arr.number("heading_deg", 3.0, gt=0, le=180)),
-        arrive_margin=arr.number("margin", 0.5, gt=0, le=1),
+        arrive_margin=arr.number("margin", 1.0, gt=0, le=1),
         arrive_window_s=arr.number("window_s", 0.1, ge=0, le=5),
         arrive_settle_s=arr.number("settle_s", 2.0, ge=0),
         arrive_coast_s=arr.number("coast_s", 0.0, ge=0, le=5),

@@ -24,7 +24,7 @@ class ControllerParams:
     arrive_heading_rad: float = math.radians(3.0)
     # Arrival (see ArrivalRule): the mean errors over arrive_window_s inside margin × tolerance, or
     # inside the tolerance for arrive_settle_s — a mission ends with margin, not at the edge.
-    arrive_margin: float = 0.5
+    arrive_margin: float = 1.0  # 1: the tolerance is the target (the paper reproductions); the lab configs use 0.5
     arrive_window_s: float = 0.1
     arrive_settle_s: float = 2.0  # < the stall window: creeping inside the tolerance ends arrived
     arrive_coast_s: float = 0.0  # the drive's spin-down: heading judged at rest, not at the stop

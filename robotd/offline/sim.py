@@ -115,7 +115,7 @@ def simulate(
     monitors = default_monitors(replace(loop, mission_timeout_s=duration_s), world, goal) if loop else []
     for mon in monitors:
         if isinstance(mon, Stall):
-            mon.resolution = drive.resolution
+            mon.resolution = drive.command_floor
     free = next((m for m in monitors if isinstance(m, FreeSpace)), None)
 
     x, y, th = start.x, start.y, start.theta

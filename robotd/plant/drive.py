@@ -37,8 +37,9 @@ class DriveModel:
         self.zero_commands = 0  # mogo 1:0 2:0 while the loop asked for motion (what sub-tick prevents)
 
     @property
-    def resolution(self) -> tuple[float, float] | None:
-        if self.kin is None:
+    def command_floor(self) -> tuple[float, float] | None:
+        """As the sink's: per-tick (m/s, rad/s) when rounding loses small commands, else None."""
+        if self.kin is None or self.subtick.enabled:
             return None
         r = self.kin.resolution()
         return r["m_per_s_per_tick"], r["rad_per_s_per_tick"]

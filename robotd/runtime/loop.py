@@ -142,8 +142,8 @@ class ControlLoop:
                 except Exception:  # noqa: BLE001, S110 — closing after a failed open is best effort
                     pass
             return False
-        # the stall watchdog names commands below the drive's resolution when the drive has one
-        res = getattr(self.sink, "resolution", None)
+        # the stall watchdog names commands lost below the drive's resolution, when a drive loses them
+        res = getattr(self.sink, "command_floor", None)
         for mon in self.monitors:
             if isinstance(mon, Stall) and res is not None:
                 mon.resolution = res

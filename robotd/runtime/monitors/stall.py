@@ -2,9 +2,10 @@
 
 Progress is the best distance to the goal, or the best heading error, improving by at least
 ``progress_m`` / ``progress_deg``; ``window_s`` without either ends the mission (wheels stopped),
-instead of a robot standing still until the mission timeout. The detail names the likely cause
-from what the window saw: every tick held by a stale pose, or every command below what one drive
-tick can express (a drive without sub-tick commands rounds those to 0), or neither.
+instead of a robot standing still until the mission timeout. Both errors are smoothed first (a
+moving average over ``smooth_s``), so mocap noise cannot pass for progress. The detail names the
+likely cause from what most of the window saw: ticks held by a stale pose, or commands below
+what one drive tick can express (a drive without sub-tick commands rounds those to 0).
 """
 
 from __future__ import annotations
@@ -16,16 +17,21 @@ from robotd.control.world import Pose
 from robotd.runtime.mission import State
 from robotd.runtime.monitors.base import Tick, Verdict, end
 
+MOSTLY = 0.75  # share of the window a cause must cover to be named
+
 
 class Stall:
     def __init__(self, goal: Pose, window_s: float = 3.0, progress_m: float = 0.002, progress_deg: float = 0.5,
-                 pose_timeout_s: float = 0.1):
+                 pose_timeout_s: float = 0.1, smooth_s: float = 0.25):
         self.goal = goal
         self.window_s, self.progress_m, self.progress = window_s, progress_m, math.radians(progress_deg)
-        self.pose_timeout_s = pose_timeout_s
+        self.pose_timeout_s, self.smooth_s = pose_timeout_s, smooth_s
         self.resolution: tuple[float, float] | None = None  # the drive's (m/s, rad/s) per tick, set by the loop
         self._ref: tuple[float, float, float] | None = None  # (t, best distance, best heading error)
-        self._ticks = self._stale = self._fine = 0
+        self._avg: tuple[float, float] | None = None  # smoothed (distance, heading error)
+        self._last_t: float | None = None
+        self._t0: float | None = None  # the first pose's tick
+        self._stale_s = self._fine_s = 0.0
 
     def _below_resolution(self, v: float, w: float) -> bool:
         """Would both wheels round to 0 ticks? (|left|, |right| < ½ tick)."""
@@ -38,26 +44,39 @@ class Stall:
             return None
         d = math.hypot(p.x - self.goal.x, p.y - self.goal.y)
         h = abs(wrap(p.theta - self.goal.theta))
+        dt = 0.0 if self._last_t is None else max(0.0, tick.t - self._last_t)
+        self._last_t = tick.t
+        if self._avg is None:
+            self._avg = (d, h)
+        else:
+            k = 1.0 - math.exp(-dt / self.smooth_s) if self.smooth_s > 0 else 1.0
+            self._avg = (self._avg[0] + k * (d - self._avg[0]), self._avg[1] + k * (h - self._avg[1]))
+        d, h = self._avg
         ref = self._ref
-        if ref is None or d <= ref[1] - self.progress_m or h <= ref[2] - self.progress:
-            self._ref = (tick.t, min(d, ref[1]) if ref else d, min(h, ref[2]) if ref else h)
-            self._ticks = self._stale = self._fine = 0
-            return None
-        self._ticks += 1
         age = tick.pose_age
         if age is not None and age > self.pose_timeout_s:
-            self._stale += 1
+            self._stale_s += dt
         elif self.resolution is not None and self._below_resolution(*tick.prev_command):
-            self._fine += 1
+            self._fine_s += dt
+        if ref is not None and ref[0] == self._t0 and tick.t - self._t0 < 2.0 * self.smooth_s:
+            # the average is still settling from its first (noisy) sample: what it moves is not
+            # progress; the window still counts from the first pose
+            self._ref = (self._t0, min(d, ref[1]), min(h, ref[2]))
+            return None
+        if ref is None:
+            self._t0 = tick.t
+        if ref is None or d <= ref[1] - self.progress_m or h <= ref[2] - self.progress:
+            self._ref = (tick.t, min(d, ref[1]) if ref else d, min(h, ref[2]) if ref else h)
+            self._stale_s = self._fine_s = 0.0
+            return None
         span = tick.t - ref[0]
         if span < self.window_s:
             return None
-        if self._stale == self._ticks:
-            why = f"held by a stale pose for {span:.1f} s"
-        elif self._stale + self._fine == self._ticks and self._fine:
+        if self._stale_s >= MOSTLY * span:
+            why = f"held by a stale pose for {self._stale_s:.1f} s"
+        elif self._fine_s >= MOSTLY * span:
             vr, wr = self.resolution
-            why = (f"commands below the drive's resolution ({vr:.4f} m/s, {wr:.4f} rad/s per tick) for {span:.1f} s"
-                   + (f" (held by a stale pose {self._stale} ticks of it)" if self._stale else ""))
+            why = f"commands below the drive's resolution ({vr:.4f} m/s, {wr:.4f} rad/s per tick) for {span:.1f} s"
         else:
             why = f"no progress for {span:.1f} s"
         return end(State.ABORTED, "stalled",
