@@ -89,23 +89,27 @@ class ArrivalRule:
     ``final_radius_m`` and has not left twice that since.
     Times must increase; a repeated or earlier ``t`` starts a new window (a new run)."""
 
-    __slots__ = ("p", "window", "inside_since", "final")
+    __slots__ = ("p", "window", "inside_since", "final", "since")
 
     def __init__(self, params: ControllerParams):
         self.p = params
         self.window: collections.deque[tuple[float, float, float]] = collections.deque()
         self.inside_since: float | None = None
         self.final = False
+        self.since: float | None = None  # first sample of this run: nothing is judged on less than a window
 
     def reset(self) -> None:
         self.window.clear()
         self.inside_since = None
         self.final = False
+        self.since = None
 
     def update(self, t: float, r: float, th: float, omega: float) -> bool:
         p, w = self.p, self.window
         if w and t <= w[-1][0]:
             self.reset()
+        if self.since is None:
+            self.since = t
         w.append((t, r, th))
         while w[0][0] < t - p.arrive_window_s:
             w.popleft()
@@ -120,7 +124,7 @@ class ArrivalRule:
             self.final = True
         elif mr > 2.0 * p.final_radius_m:
             self.final = False
-        if mr > p.arrive_position_m or mh > p.arrive_heading_rad:
+        if mr > p.arrive_position_m or mh > p.arrive_heading_rad or t - self.since < p.arrive_window_s:
             self.inside_since = None
             return False
         if mr <= p.arrive_margin * p.arrive_position_m and mh <= p.arrive_margin * p.arrive_heading_rad:
@@ -133,16 +137,16 @@ class ArrivalRule:
 def final_approach(qx: float, qy: float, th: float, p: ControllerParams) -> tuple[float, float, float]:
     """(v, ω, heading reference) near the goal, in the goal frame: drive along the x-axis onto the
     goal (v = −g·qx, reversing after an overshoot, |v| ≤ k1 tanh r) with the heading held on the
-    goal's, tilted back towards the axis only when the lateral error exceeds a quarter of the
-    position target (a dead zone: inside it the heading wins). The dipole field brings the robot
-    in tangent to the axis, so the lateral error it arrives with is ~r²/2R, far below that."""
-    g = p.final_gain
-    v = -g * qx
+    goal's. Only a lateral error beyond a dead zone (a quarter of the position target) tilts the
+    heading back towards the axis, and less the less way there is left to correct it in (at qx = 0
+    the goal heading wins: a robot cannot move sideways). The dipole field brings the robot in
+    tangent to the axis, so the lateral error it arrives with is ~r²/2R, well inside the dead zone."""
+    g, rf = p.final_gain, max(p.final_radius_m, 1e-9)
     vmax = p.k1 * math.tanh(math.hypot(qx, qy))
-    v = max(-vmax, min(vmax, v))
-    dz = 0.25 * p.arrive_margin * p.arrive_position_m * 2.0
+    v = max(-vmax, min(vmax, -g * qx))
+    dz = 0.25 * p.arrive_margin * p.arrive_position_m
     ey = math.copysign(max(0.0, abs(qy) - dz), qy)
-    ref = -math.copysign(1.0, v if v else 1.0) * math.atan(ey / max(p.final_radius_m, 1e-9))
+    ref = -math.copysign(1.0, v if v else 1.0) * math.atan(ey / rf) * min(1.0, abs(qx) / rf)
     w = max(-p.omega_max, min(p.omega_max, -g * wrap(th - ref)))
     return v, w, ref
 

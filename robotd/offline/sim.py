@@ -61,6 +61,7 @@ class SimResult:
     detail: str = ""
     measured: Pose | None = None  # the last pose the controller used, when it was not the true one
     zero_commands: int = 0  # drive commands of 0 ticks while the loop asked for motion
+    drive_commands: int = 0  # commands the drive model sent (mogo and stop)
 
 
     def summary(self) -> dict:
@@ -218,7 +219,7 @@ def simulate(
     res = SimResult(reason == "arrived", reason, Pose(x, y, th), pe, he, min_clear, t, traj, detail)
     if used is not None and not plant.ideal:
         res.measured = Pose(used.x, used.y, used.theta)
-    res.zero_commands = drive.zero_commands
+    res.zero_commands, res.drive_commands = drive.zero_commands, drive.commands
     return res
 
 
