@@ -1,8 +1,10 @@
 """No silent stalls: a running mission that stops getting closer ends ``stalled``, saying why.
 
 Progress is the best distance to the goal, or the best heading error, improving by at least
-``progress_m`` / ``progress_deg``; ``window_s`` without either ends the mission (wheels stopped),
-instead of a robot standing still until the mission timeout. Both errors are smoothed first (a
+``progress_m`` / ``progress_deg`` — or the robot moving on, more than ``MOVED`` × ``progress_m``
+from where it last made progress (the way round an obstacle leads away from the goal for a while).
+``window_s`` without any of these ends the mission (wheels stopped), instead of a robot standing
+still until the mission timeout. Both errors are smoothed first (a
 moving average over ``smooth_s``), so mocap noise cannot pass for progress. The detail names the
 likely cause from what most of the window saw: ticks held by a stale pose, or commands below
 what one drive tick can express (a drive without sub-tick commands rounds those to 0).
@@ -18,6 +20,7 @@ from robotd.runtime.mission import State
 from robotd.runtime.monitors.base import Tick, Verdict, end
 
 MOSTLY = 0.75  # share of the window a cause must cover to be named
+MOVED = 10.0  # moving this many progress_m from the last progress point is progress too
 
 
 class Stall:
@@ -28,6 +31,7 @@ class Stall:
         self.pose_timeout_s, self.smooth_s = pose_timeout_s, smooth_s
         self.resolution: tuple[float, float] | None = None  # the drive's (m/s, rad/s) per tick, set by the loop
         self._ref: tuple[float, float, float] | None = None  # (t, best distance, best heading error)
+        self._at: tuple[float, float] = (0.0, 0.0)  # where the robot was at the last progress
         self._avg: tuple[float, float] | None = None  # smoothed (distance, heading error)
         self._last_t: float | None = None
         self._t0: float | None = None  # the first pose's tick
@@ -65,8 +69,10 @@ class Stall:
             return None
         if ref is None:
             self._t0 = tick.t
-        if ref is None or d <= ref[1] - self.progress_m or h <= ref[2] - self.progress:
+        moved = math.hypot(p.x - self._at[0], p.y - self._at[1]) > MOVED * self.progress_m
+        if ref is None or d <= ref[1] - self.progress_m or h <= ref[2] - self.progress or moved:
             self._ref = (tick.t, min(d, ref[1]) if ref else d, min(h, ref[2]) if ref else h)
+            self._at = (p.x, p.y)
             self._stale_s = self._fine_s = 0.0
             return None
         span = tick.t - ref[0]
