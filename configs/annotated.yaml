@@ -48,9 +48,19 @@ controller:
   k2: 10.0            # > 0; heading gain, keep k2 ≫ k1 (time-scale separation)
   omega_max: 20.0     # rad/s; bound on ω. Exceeding it scales v and ω together
                       # (same path curvature), so the robot never turns in place
-  arrival:            # the mission ends when both hold
+  arrival:            # the mission ends when both hold (docs/hardware-path.md, "Arrival")
     position_m: 0.02
     heading_deg: 3.0
+    margin: 1.0       # 0 < margin ≤ 1: end at once inside margin × the tolerance (the target);
+                      # inside the tolerance but not the target, end after settle_s. The lab
+                      # configs use 0.5: a mission ends inside its tolerance with margin
+    window_s: 0.1     # errors averaged over this long first (one noisy frame must not end it)
+    settle_s: 2.0     # inside the tolerance this long without reaching the target: arrived
+    coast_s: 0.0      # heading judged at rest: error + commanded ω × coast_s (the drive's spin-down)
+    final_radius_m: 0.0  # > 0: within this distance, drive along the goal's x-axis with the
+                      # heading held on the goal's instead of following the field's reference
+                      # (singular at the goal, paper §6); lab-s3 uses 0.03
+    final_gain: 2.0   # 1/s, of that final approach (v = −g·x, ω = −g·heading error)
   hybrid:             # eq. 6 / Definition 1: back into the goal from its right side
     enabled: false
     a_prime: 10.0     # switch parameter of the reverse region R = {x·s_d(q; a′) > ε}; > field.a
@@ -72,6 +82,10 @@ loop:                 # `robotd run`
   startup_timeout_s: 2.0   # no pose at all by then: fault
   mission_timeout_s: 60.0  # not arrived by then: stop, reason "timeout", exit 1
   resume_after_stale: true # false: a stale pose aborts the mission instead of holding until poses return
+  stall_window_s: 3.0      # no progress for this long: stop, reason "stalled", the detail says why
+                           # (e.g. "held by a stale pose", "commands below the drive's resolution"); 0: off
+  stall_progress_m: 0.002  # progress = the best distance to the goal improving by this much, …
+  stall_progress_deg: 0.5  # … or the best heading error by this much, or the robot moving on 10 × stall_progress_m
 
 # pose_source: {type: replay, file: logs/robot1-….mcap, stream: pose/raw}  # a recorded run's poses
 
@@ -122,6 +136,9 @@ drive:                # `robotd run`: which installed drive sink, and its option
 #   sign_1: 1                  # per-channel sign (+1/−1) so that positive is forward
 #   sign_2: -1
 #   max_ticks: 127             # board limit on |mogo value|; saturation keeps the curvature
+#   subtick: true              # carry each wheel's rounding residual into the next mogo, so commands
+#                              # finer than one tick (0.0302 m/s here) arrive on average; false: plain
+#                              # rounding (a slow final approach then sends mogo 1:0 2:0 and stalls)
 
 telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`)
   enabled: true
@@ -134,6 +151,21 @@ telemetry:            # Zenoh bus and MCAP log (`robotd run`, `serve`, `demo`)
   log_dir: logs
   queue_size: 10000   # recorder queue; what does not fit is dropped and counted (diagnostics)
   # Zenoh multicast scouting is always off: peers and clients connect explicitly.
+
+plant:                # the simulated robot of `robotd sim` and `robotd demo` (docs/hardware-path.md)
+  model: ideal        # preset: ideal (sim's default: exact unicycle, true pose every tick) or
+                      # hardware (demo's default, `robotd sim --plant hardware`): the values in ()
+  quantise: false     # (true) the drive's integer ticks per PID period, from the drive section's
+                      # wheel kinematics (CoroBot defaults otherwise), sub-tick as drive.subtick
+  baud: 0             # (19200) serial line: one command at a time, newest wins, 10 bits/char; 0: none
+  latency_s: 0.0      # (0) command → wheels beyond the line's own transmission time
+  lag_s: 0.0          # (0.15) first-order actuator time constant
+  slip: 0.0           # (0.3) fraction of the commanded turn rate lost to skid
+  mocap_rate_hz: 0    # (100) pose frames per second, through the outlier gate; 0: true pose every tick
+  noise_m: 0.0        # (0.001) σ of each position coordinate
+  noise_deg: 0.0      # (0.3) σ of heading
+  spikes: false       # (true) Fig. 9 outliers: 10 frames at start-up, then 0.5 % of frames
+  # seed: 0           # noise and spikes; default sim.seed
 
 sim:                  # `robotd sim`
   dt: 0.01            # s, control period (zero-order hold, exact unicycle integration)
