@@ -28,7 +28,7 @@ def feed(rule, samples, dt=0.01):
 def test_one_noisy_sample_inside_the_target_does_not_end_the_mission():
     rng = random.Random(1)
     # the robot stands 0.8 cm away (outside the 0.5 cm target); one frame in ten reads 0.2 cm
-    samples = [(0.002 if rng.random() < 0.1 else 0.008, 0.0) for _ in range(150)]
+    samples = [(0.002, 0.0)] + [(0.002 if rng.random() < 0.1 else 0.008, 0.0) for _ in range(150)]
     assert feed(ArrivalRule(P), samples) is None
     edge = ArrivalRule(replace(P, arrive_window_s=0.0))  # judged on single samples, one of them ends it
     assert feed(edge, samples) is not None

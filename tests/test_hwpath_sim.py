@@ -4,6 +4,7 @@ plant config errors, and the sim pose source never starving the event loop."""
 import csv
 import json
 import math
+import selectors
 import signal
 import subprocess
 from dataclasses import replace
@@ -47,6 +48,8 @@ def test_hardware_plant_sends_no_faster_than_the_serial_line_allows():
     # the shortest exchange is "mogo 1:0 2:0\r" and "ACK\r\n>": 19 characters of 10 bits
     shortest = 19 * 10 / plant.baud
     assert res.drive_commands <= res.duration_s / shortest + 2
+    # typical ones ("mogo 1:12 2:-12") take ≈ 11.5 ms: the line cannot keep up with the 100 Hz loop
+    assert res.drive_commands <= 0.95 * res.duration_s * cfg.loop.rate_hz
     # the longest, "mogo 1:-127 2:-127\r" and its reply, is 25: slower than the 100 Hz loop, so the
     # line is the bottleneck and stays busy
     longest = 25 * 10 / plant.baud
@@ -95,7 +98,11 @@ def test_a_pose_source_faster_than_any_clock_still_lets_sigterm_in(tmp_path):
     p.write_text(yaml.safe_dump(data))
     proc = subprocess.Popen([*CLI, "run", str(p), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert "running" in proc.stderr.readline()  # the loop runs and has commanded the wheels
+        # the loop runs and has commanded the wheels (waited for with a deadline: a starved loop prints nothing)
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stderr, selectors.EVENT_READ)
+        assert sel.select(timeout=20), "no progress line in 20 s: the event loop is starved"
+        assert "running" in proc.stderr.readline()
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
     finally:
