@@ -1,0 +1,28 @@
+"""`robotd demo` as a user runs it: the hardware-like plant by default, the true final pose beside
+the measured one, and S1 inside the issue's bar (0.5 cm, 1°) on the true pose."""
+
+import json
+
+from tests.helpers import ROOT, robotd
+
+
+def test_demo_reports_the_true_pose_and_s1_lands_within_half_a_centimetre_and_a_degree(tmp_path):
+    r = robotd("demo", "--json", "-q", "--out-dir", str(tmp_path), cwd=ROOT, timeout=120)
+    assert r.returncode == 0, (r.stderr, r.stdout[:600])
+    s = json.loads(r.stdout)
+    assert s["arrived"] and s["stopped"] and s["reason"] == "arrived"
+    assert s["plant"]["model"] == "hardware" and s["plant"]["lag_s"] > 0 and s["plant"]["slip"] > 0
+    assert s["plant"]["spikes"] and s["plant"]["spiked_frames"] >= 10 and s["pose"]["rejected"] >= 10
+    assert s["true_position_error_m"] <= 0.005 and s["true_heading_error_deg"] <= 1.0, s
+    assert s["final_pose"] != s["true_pose"]  # measured through noisy mocap, not the truth
+    assert s["drive"]["resolution"]["subtick"] is True
+
+
+def test_demo_no_spikes_and_bad_baud(tmp_path):
+    r = robotd("demo", "--json", "-q", "--no-spikes", "--baud", "115200", "--out-dir", str(tmp_path), cwd=ROOT,
+               timeout=120)
+    assert r.returncode == 0, (r.stderr, r.stdout[:600])
+    s = json.loads(r.stdout)
+    assert s["plant"]["spiked_frames"] == 0 and not s["plant"]["spikes"] and s["arrived"]
+    bad = robotd("demo", "--baud", "50", cwd=ROOT)
+    assert bad.returncode == 2 and bad.stderr.strip() == "robotd: error: --baud: expected at least 300, got 50"
