@@ -58,7 +58,8 @@ def sim(
     ctl = cfg.make_controller()
     out_dir.mkdir(parents=True, exist_ok=True)
     base = out_dir / f"sim-{cfg.robot_id}-{stamp()}"
-    log = McapLog(base.with_suffix(".mcap"), log_metadata(cfg, "sim"))
+    # "sim+limits": the limits applied, as in a daemon run (a log of kind "sim" predates that)
+    log = McapLog(base.with_suffix(".mcap"), log_metadata(cfg, "sim+limits"))
 
     def emit(stream: str, msg: dict, t_wall: float) -> None:
         # simulated time is the log's clock: the same config gives the same file
