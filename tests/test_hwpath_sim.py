@@ -113,3 +113,19 @@ def test_a_pose_source_faster_than_any_clock_still_lets_sigterm_in(tmp_path):
     s = json.loads(out)
     assert s["reason"] == "aborted" and "SIGTERM" in s["detail"] and s["stopped"] is True
     assert math.isfinite(s["duration_s"]) and s["duration_s"] < 20
+
+
+def test_a_stop_during_a_command_on_the_line_arrives_after_it_and_the_model_settles():
+    from robotd.plant.drive import DriveModel, line_time
+    from robotd.plant.robot import SimRobot, SimulatedTime
+    from robotd.plant.wheels import Kinematics
+
+    clock = SimulatedTime()
+    robot = SimRobot(clock, 0.0, 0.0, 0.0)
+    drive = DriveModel(robot, clock, Kinematics(), 19200)
+    drive.request(0.0, 0.3, 0.0)  # "mogo 1:10 2:-10\r": 16 characters to the board
+    drive.stop(0.001)  # shorter ("mogo 1:0 2:0"), given while the first is still on the line
+    arrivals = [a[0] for a in drive._arrivals]
+    assert arrivals == sorted(arrivals) and arrivals[0] == line_time(16, 19200)
+    drive.run_until(1.0)  # returns: every event consumed (this hung when a stop overtook a mogo)
+    assert drive.next_event() is None and robot.cmd == (0.0, 0.0)

@@ -13,6 +13,8 @@ Without quantisation and line (``baud`` 0) a request reaches the robot exactly, 
 
 from __future__ import annotations
 
+import bisect
+
 from robotd.plant.robot import SimRobot, SimulatedTime
 from robotd.plant.wheels import Kinematics
 from robotd.runtime.resolution import SubTick
@@ -55,10 +57,13 @@ class DriveModel:
             cmd = "mogo"
         self.commands += 1
         if self.baud:
-            self._arrivals.append((t + line_time(len(cmd) + 1, self.baud), v, w))
+            # one command on the line at a time: this one starts when the last one's reply is in,
+            # so commands reach the board in the order they were given
+            t = max(t, self.busy_until)
+            bisect.insort(self._arrivals, (t + line_time(len(cmd) + 1, self.baud), v, w))
             self.busy_until = t + line_time(len(cmd) + 1 + len(REPLY), self.baud)
         else:
-            self._arrivals.append((t, v, w))
+            bisect.insort(self._arrivals, (t, v, w))
 
     def next_event(self) -> float | None:
         """When this drive next changes something (a command arrives, or the line frees with one waiting)."""
@@ -96,7 +101,8 @@ class DriveModel:
         self.run_until(t)
 
     def stop(self, t: float) -> None:
-        """The sink's stop: the residual is dropped, nothing waits, the wheels get 0."""
+        """The sink's stop: the residual is dropped, nothing waits, the wheels get 0 (after any
+        command still on the line, as the sink's stop waits for it)."""
         self.subtick.reset()
         self.newest = None
         self._deliver(t, 0.0, 0.0)
