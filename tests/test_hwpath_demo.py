@@ -1,8 +1,11 @@
 """`robotd demo` as a user runs it: the hardware-like plant by default, the true final pose beside
 the measured one, and S1 inside the issue's bar (0.5 cm, 1°) on the true pose."""
 
+import asyncio
 import json
 
+from robotd import config
+from robotd_adapters.demo import run_demo, true_pose_summary
 from tests.helpers import ROOT, robotd
 
 
@@ -18,11 +21,10 @@ def test_demo_reports_the_true_pose_and_s1_lands_within_half_a_centimetre_and_a_
     assert s["drive"]["resolution"]["subtick"] is True
 
 
-def test_demo_no_spikes_and_bad_baud(tmp_path):
-    r = robotd("demo", "--json", "-q", "--no-spikes", "--baud", "115200", "--out-dir", str(tmp_path), cwd=ROOT,
-               timeout=120)
-    assert r.returncode == 0, (r.stderr, r.stdout[:600])
-    s = json.loads(r.stdout)
-    assert s["plant"]["spiked_frames"] == 0 and not s["plant"]["spikes"] and s["arrived"]
+def test_demo_without_spikes_and_a_bad_baud():
+    cfg = config.load(ROOT / "configs" / "sim.yaml")
+    loop, fw, sig = asyncio.run(run_demo(cfg, 115200, spikes=False))
+    s = loop.summary() | true_pose_summary(loop, cfg.goal)
+    assert s["plant"]["spiked_frames"] == 0 and not s["plant"]["spikes"] and s["arrived"], s.get("detail")
     bad = robotd("demo", "--baud", "50", cwd=ROOT)
     assert bad.returncode == 2 and bad.stderr.strip() == "robotd: error: --baud: expected at least 300, got 50"

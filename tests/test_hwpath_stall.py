@@ -82,7 +82,7 @@ def test_stale_pose_hold_ends_stalled_naming_it_and_the_progress_line_shows_the_
 
     async def main():
         async def kill_stream():
-            await loop.clock.sleep_until(0.5)
+            await loop.clock.sleep_until(1.0)  # after the watchdog's 0.5 s warm-up
             loop.source.paused = True
         task = asyncio.ensure_future(kill_stream())
         try:
@@ -94,8 +94,9 @@ def test_stale_pose_hold_ends_stalled_naming_it_and_the_progress_line_shows_the_
     s = loop.summary()
     assert s["reason"] == "stalled" and "held by a stale pose" in s["detail"], s
     assert s["stopped"] and loop.sink.calls[-1][1] == "stop"
-    # the pause at 0.5 s + the 1 s window, + at most 4 smoothing constants (0.25 s) during which the
-    # watchdog's average still closes in on the last pose (that is not progress for long)
-    assert 1.5 <= s["duration_s"] <= 2.5
+    # the last fresh pose at 1 s + the 1 s window, + a pose period and a tick, + this run's worst
+    # tick lateness (a stale pose is no news: the watchdog's average stops with the stream)
+    late = s["loop"]["lateness_max_ms"] / 1000
+    assert 1.9 <= s["duration_s"] <= 2.0 + 1 / 200 + 1 / cfg.loop.rate_hz + late + 0.01, (s["duration_s"], late)
     assert "holding: stale pose" in states and states[-1] == "stalled"
     assert "running" in states

@@ -35,6 +35,7 @@ class Stall:
         self._avg: tuple[float, float] | None = None  # smoothed (distance, heading error)
         self._last_t: float | None = None
         self._t0: float | None = None  # the first pose's tick
+        self._pose_t: float | None = None  # time stamp of the last pose averaged in
         self._stale_s = self._fine_s = 0.0
 
     def _below_resolution(self, v: float, w: float) -> bool:
@@ -52,9 +53,12 @@ class Stall:
         self._last_t = tick.t
         if self._avg is None:
             self._avg = (d, h)
+        elif p.t == self._pose_t:
+            pass  # the same pose again (a stale stream): no news, nothing to average
         else:
             k = 1.0 - math.exp(-dt / self.smooth_s) if self.smooth_s > 0 else 1.0
             self._avg = (self._avg[0] + k * (d - self._avg[0]), self._avg[1] + k * (h - self._avg[1]))
+        self._pose_t = p.t
         d, h = self._avg
         ref = self._ref
         age = tick.pose_age
@@ -68,7 +72,7 @@ class Stall:
             self._ref = (self._t0, min(d, ref[1]), min(h, ref[2]))
             return None
         if ref is None:
-            self._t0 = tick.t
+            self._t0, self._at = tick.t, (p.x, p.y)
         moved = math.hypot(p.x - self._at[0], p.y - self._at[1]) > MOVED * self.progress_m
         if ref is None or d <= ref[1] - self.progress_m or h <= ref[2] - self.progress or moved:
             self._ref = (tick.t, min(d, ref[1]) if ref else d, min(h, ref[2]) if ref else h)
