@@ -28,13 +28,16 @@ import select
 import termios
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import serial
 
+from robotd.config.plant import kinematics_options
 from robotd.config.schema import ConfigError, Node
+from robotd.plant.wheels import Kinematics
 from robotd.runtime.adapters import AdapterContext, DeviceError
+from robotd.runtime.resolution import SubTick
 from robotd.runtime.watchdog import Watchdog
 from robotd_adapters.serial_port import (
     BY_ID_DIR,
@@ -47,43 +50,6 @@ from robotd_adapters.serial_port import (
 )
 
 PROMPT = b"\r\n>"
-
-
-@dataclass(frozen=True)
-class Kinematics:
-    """(v, ω) ↔ mogo channel values (encoder ticks per velocity-PID loop period)."""
-
-    wheel_diameter_m: float = 0.1
-    ticks_per_rev: int = 624
-    pid_period_s: float = 1.0 / 60.0  # the board's vpid loop period
-    track_width_m: float = 0.3
-    track_multiplier: float = 1.875  # skid-steer: turns as if the track were this much wider
-    left_channel: int = 1
-    sign_1: int = 1
-    sign_2: int = -1
-    max_ticks: int = 127  # board limit on |mogo value|
-
-    @property
-    def ticks_per_m(self) -> float:
-        return self.ticks_per_rev / (math.pi * self.wheel_diameter_m) * self.pid_period_s
-
-    def to_channels(self, v: float, w: float) -> tuple[int, int, float]:
-        """Quantised (ch1, ch2) and the scale applied: saturation scales v and ω together
-        so the path curvature survives the board's limit."""
-        half = 0.5 * self.track_width_m * self.track_multiplier
-        left, right = (v - w * half) * self.ticks_per_m, (v + w * half) * self.ticks_per_m
-        peak = max(abs(left), abs(right))
-        k = min(1.0, self.max_ticks / peak) if peak > 0 else 1.0
-        left, right = round(left * k), round(right * k)
-        c1, c2 = (left, right) if self.left_channel == 1 else (right, left)
-        return self.sign_1 * c1, self.sign_2 * c2, k
-
-    def from_channels(self, c1: int, c2: int) -> tuple[float, float]:
-        a, b = c1 * self.sign_1, c2 * self.sign_2
-        left, right = (a, b) if self.left_channel == 1 else (b, a)
-        left, right = left / self.ticks_per_m, right / self.ticks_per_m
-        half = 0.5 * self.track_width_m * self.track_multiplier
-        return 0.5 * (left + right), (right - left) / (2 * half)
 
 
 class SinkFault(RuntimeError):
@@ -107,8 +73,10 @@ class CorowareSerialSink:
     def __init__(self, port: str, baud: int, kin: Kinematics, reply_timeout_s: float = 0.1,
                  resume_after_fault: bool = False, vpid: str | None = None, resend_s: float = 0.1,
                  unreachable_timeout_s: float = 1.0, handshake_timeout_s: float = 1.0, watchdog_s: float = 0.2,
-                 by_id_dir: Path = BY_ID_DIR):
+                 by_id_dir: Path = BY_ID_DIR, subtick: bool = True):
         self.port_name, self.baud, self.kin = port, baud, kin
+        # sub-tick commands: each wheel's rounding residual is carried to the next mogo
+        self.subtick = SubTick(2, kin.max_ticks, enabled=subtick)
         self.reply_timeout = reply_timeout_s
         self.handshake_timeout = handshake_timeout_s
         self.unreachable_timeout = unreachable_timeout_s
@@ -129,7 +97,7 @@ class CorowareSerialSink:
         self._reply_n = 0
         self._sync_q: asyncio.Queue[bytes] | None = None  # while synchronising, every reply goes here
         self._port_lost = False
-        self._newest: tuple[int, int] | None = None
+        self._newest: tuple[float, float] | None = None  # (v, ω) requested; quantised when sent
         self._wake = asyncio.Event()
         self._writer: asyncio.Task | None = None
         self._recovering: asyncio.Task | None = None
@@ -357,6 +325,7 @@ class CorowareSerialSink:
             return
         self.ready = False
         self._unready_since = time.monotonic()
+        self.subtick.reset()
         self.faults.append((time.monotonic(), fault.kind))
         if not self.resume:
             self._fault = fault
@@ -429,7 +398,8 @@ class CorowareSerialSink:
             handed = self._newest_t
             if time.perf_counter() - handed > stale_after:
                 continue
-            c1, c2 = self._newest
+            # quantised here, once per mogo written: the carried remainder follows what the board got
+            c1, c2, _ = self.kin.to_channels(*self._newest, self.subtick)
             try:
                 await self._ack(f"mogo 1:{c1} 2:{c2}")
             except SinkFault as f:
@@ -474,8 +444,7 @@ class CorowareSerialSink:
         self._raise_if_unreachable()
         if self._fault is not None:
             raise self._fault
-        c1, c2, _ = self.kin.to_channels(v, omega)
-        self._newest = (c1, c2)
+        self._newest = (v, omega)
         self._newest_t = time.perf_counter()
         self._wake.set()
         self._feed_watchdog()
@@ -494,6 +463,7 @@ class CorowareSerialSink:
     async def stop(self) -> None:
         self._newest = None
         self._feed_watchdog()
+        self.subtick.reset()
         deadline = time.monotonic() + 1.0
         while True:
             if self._refused is not None:
@@ -519,30 +489,26 @@ class CorowareSerialSink:
     def diagnostics(self) -> dict:
         out = {"firmware": self.firmware, "commands": self.commands, "reconnects": self.reconnects,
                "reopens": self.reopens, "faults": [k for _, k in self.faults], "late_replies": self.late_replies,
-               "unsolicited": self.unsolicited}
+               "unsolicited": self.unsolicited,
+               "resolution": {**self.kin.resolution(), "subtick": self.subtick.enabled}}
         if self.identity is not None:
             out["device"] = self.identity.describe()
         if self.watchdog is not None:
             out["watchdog_stops"] = len(self.watchdog.trips)
         return out
 
+    @property
+    def command_floor(self) -> tuple[float, float] | None:
+        """(m/s, rad/s) per tick when commands below half of it are lost to rounding (sub-tick off):
+        the stall monitor names them; None when sub-tick commands deliver them."""
+        if self.subtick.enabled:
+            return None
+        r = self.kin.resolution()
+        return r["m_per_s_per_tick"], r["rad_per_s_per_tick"]
+
 
 def kinematics(opts: Node) -> Kinematics:
-    k = Kinematics(
-        wheel_diameter_m=opts.number("wheel_diameter_m", 0.1, gt=0),
-        ticks_per_rev=opts.integer("ticks_per_rev", 624, ge=1),
-        pid_period_s=opts.number("pid_period_s", 1.0 / 60.0, gt=0),
-        track_width_m=opts.number("track_width_m", 0.3, gt=0),
-        track_multiplier=opts.number("track_multiplier", 1.875, ge=1),
-        left_channel=opts.integer("left_channel", 1, ge=1, le=2),
-        sign_1=opts.integer("sign_1", 1, ge=-1, le=1),
-        sign_2=opts.integer("sign_2", -1, ge=-1, le=1),
-        max_ticks=opts.integer("max_ticks", 127, ge=1),
-    )
-    for name in ("sign_1", "sign_2"):
-        if getattr(k, name) == 0:
-            opts.problem(f"{opts.path}.{name}", "channel signs are +1 or −1, got 0")
-    return k
+    return Kinematics(**kinematics_options(opts))
 
 
 def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
@@ -567,4 +533,5 @@ def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
         unreachable_timeout_s=opts.number("unreachable_timeout_s", 1.0, gt=0),
         handshake_timeout_s=opts.number("handshake_timeout_s", max(1.0, 10 * reply_timeout), gt=0),
         watchdog_s=periods / ctx.loop_rate_hz,
+        subtick=opts.boolean("subtick", True),
     )

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from robotd.config.plant import PlantParams, parse_plant
 from robotd.config.schema import ConfigError, MultiConfigError, Node, problems_of
 from robotd.control.controller import Controller, ControllerParams
 from robotd.control.field import ReferenceField
@@ -77,6 +78,7 @@ class Config:
     dilation: float = DEFAULT_DILATION  # μ of the early-alignment dipole (docs/math.md §6); 1 = the paper's field
     dilation_radius: float = DEFAULT_DILATION_RADIUS  # r_c, m: the dilation fades out inside it
     motion: MotionParams = field(default_factory=MotionParams)
+    plant: PlantParams = field(default_factory=PlantParams)  # the simulated robot of `sim` and `demo`
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -268,6 +270,12 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
         omega_max=c.number("omega_max", 20.0, gt=0, le=1000),
         arrive_position_m=arr.number("position_m", 0.02, gt=0, le=10),
         arrive_heading_rad=math.radians(arr.number("heading_deg", 3.0, gt=0, le=180)),
+        arrive_margin=arr.number("margin", 1.0, gt=0, le=1),
+        arrive_window_s=arr.number("window_s", 0.1, ge=0, le=5),
+        arrive_settle_s=arr.number("settle_s", 2.0, ge=0),
+        arrive_coast_s=arr.number("coast_s", 0.0, ge=0, le=5),
+        final_radius_m=arr.number("final_radius_m", 0.0, ge=0),
+        final_gain=arr.number("final_gain", 2.0, gt=0),
         hybrid=hyb.boolean("enabled", False),
         a_prime=hyb.number("a_prime", 10.0, gt=0, le=1e6),
         epsilon=hyb.number("epsilon", 0.05, gt=0, le=10),
@@ -302,6 +310,9 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
         startup_timeout_s=lp.number("startup_timeout_s", 2.0, gt=0, le=600),
         mission_timeout_s=lp.number("mission_timeout_s", 60.0, gt=0, le=86400),
         resume_after_stale=lp.boolean("resume_after_stale", True),
+        stall_window_s=lp.number("stall_window_s", 3.0, ge=0),
+        stall_progress_m=lp.number("stall_progress_m", 0.002, gt=0),
+        stall_progress_deg=lp.number("stall_progress_deg", 0.5, gt=0),
     )
     lp.done()
     motion = _motion_monitor(top.section("monitors"))
@@ -323,6 +334,7 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
         dproblem = log_dir_problem(Path(telemetry.log_dir))
         if dproblem:
             errors.append(("telemetry.log_dir", dproblem))
+    plant = parse_plant(top.section("plant"))
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)
@@ -342,7 +354,7 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
                   adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation,
-                  dilation_radius, motion)
+                  dilation_radius, motion, plant)
 
 
 def _foxglove_listen(tn) -> str | None:  # noqa: ANN001 — the telemetry Node

@@ -7,6 +7,7 @@ can be tested on a simulated clock.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -21,6 +22,18 @@ class ControllerParams:
     omega_max: float = 20.0  # rad/s; bounds the feed-forward at saddles and near the goal
     arrive_position_m: float = 0.02
     arrive_heading_rad: float = math.radians(3.0)
+    # Arrival (see ArrivalRule): the mean errors over arrive_window_s inside margin × tolerance, or
+    # inside the tolerance for arrive_settle_s — a mission ends with margin, not at the edge.
+    arrive_margin: float = 1.0  # 1: the tolerance is the target (the paper reproductions); the lab configs use 0.5
+    arrive_window_s: float = 0.1
+    arrive_settle_s: float = 2.0  # < the stall window: creeping inside the tolerance ends arrived
+    arrive_coast_s: float = 0.0  # the drive's spin-down: heading judged at rest, not at the stop
+    # Final approach (FinalApproach): within this distance of the goal (0: never) the robot stops
+    # following the field's heading reference — singular at the goal (paper §6), where position
+    # noise of σ swings it by ~2σ/r rad — and drives along the goal's x-axis, heading locked on.
+    final_radius_m: float = 0.0
+    # its gain (1/s): low enough to stay well damped behind an actuator lag τ (critical at 1/(4τ))
+    final_gain: float = 2.0
     hybrid: bool = False
     a_prime: float = 10.0  # switch parameter of the reverse region, a′ ≫ a
     epsilon: float = 0.05
@@ -63,6 +76,81 @@ class ReverseGuard:
         return self.sigma
 
 
+class ArrivalRule:
+    """When a mission has arrived, judged on the errors averaged over a short window (a single
+    noisy mocap frame must not end it) against two boxes: the *target*, margin × the tolerance,
+    ends the mission at once; the *tolerance* itself ends it only once the robot has stayed inside
+    for ``settle_s`` (it is creeping and will not reach the target soon). The heading judged is the
+    one the robot will come to rest at: the error plus the commanded turn rate × ``coast_s`` (the
+    drive's spin-down after the stop). Either way the mission ends inside the tolerance with
+    margin, not on the first sample that touches its edge.
+
+    ``final`` says the robot is in its final approach: the mean distance came within
+    ``final_radius_m`` and has not left twice that since.
+    Times must increase; a repeated or earlier ``t`` starts a new window (a new run)."""
+
+    __slots__ = ("p", "window", "inside_since", "final", "since")
+
+    def __init__(self, params: ControllerParams):
+        self.p = params
+        self.window: collections.deque[tuple[float, float, float]] = collections.deque()
+        self.inside_since: float | None = None
+        self.final = False
+        self.since: float | None = None  # first sample of this run: nothing is judged on less than a window
+
+    def reset(self) -> None:
+        self.window.clear()
+        self.inside_since = None
+        self.final = False
+        self.since = None
+
+    def update(self, t: float, r: float, th: float, omega: float) -> bool:
+        p, w = self.p, self.window
+        if w and t <= w[-1][0]:
+            self.reset()
+        if self.since is None:
+            self.since = t
+        w.append((t, r, th))
+        while w[0][0] < t - p.arrive_window_s:
+            w.popleft()
+        if r > 2.0 * max(p.arrive_position_m, p.final_radius_m):  # far out: keeps the tick cheap
+            self.inside_since = None
+            self.final = False
+            return False
+        n = len(w)
+        mr = sum(s[1] for s in w) / n
+        mh = abs(sum(s[2] for s in w) / n + omega * p.arrive_coast_s)
+        if mr <= p.final_radius_m:
+            self.final = True
+        elif mr > 2.0 * p.final_radius_m:
+            self.final = False
+        if mr > p.arrive_position_m or mh > p.arrive_heading_rad or t - self.since < p.arrive_window_s:
+            self.inside_since = None
+            return False
+        if mr <= p.arrive_margin * p.arrive_position_m and mh <= p.arrive_margin * p.arrive_heading_rad:
+            return True
+        if self.inside_since is None:
+            self.inside_since = t
+        return t - self.inside_since >= p.arrive_settle_s
+
+
+def final_approach(qx: float, qy: float, th: float, p: ControllerParams) -> tuple[float, float, float]:
+    """(v, ω, heading reference) near the goal, in the goal frame: drive along the x-axis onto the
+    goal (v = −g·qx, reversing after an overshoot, |v| ≤ k1 tanh r) with the heading held on the
+    goal's. Only a lateral error beyond a dead zone (a quarter of the position target) tilts the
+    heading back towards the axis, and less the less way there is left to correct it in (at qx = 0
+    the goal heading wins: a robot cannot move sideways). The dipole field brings the robot in
+    tangent to the axis, so the lateral error it arrives with is ~r²/2R, well inside the dead zone."""
+    g, rf = p.final_gain, max(p.final_radius_m, 1e-9)
+    vmax = p.k1 * math.tanh(math.hypot(qx, qy))
+    v = max(-vmax, min(vmax, -g * qx))
+    dz = 0.25 * p.arrive_margin * p.arrive_position_m
+    ey = math.copysign(max(0.0, abs(qy) - dz), qy)
+    ref = -math.copysign(1.0, v if v else 1.0) * math.atan(ey / rf) * min(1.0, abs(qx) / rf)
+    w = max(-p.omega_max, min(p.omega_max, -g * wrap(th - ref)))
+    return v, w, ref
+
+
 class Controller:
     """Eq. 5 / eq. 6 around a reference field. One instance per mission."""
 
@@ -70,6 +158,8 @@ class Controller:
         self.field = field
         self.p = params
         self.guard: ReverseGuard | None = None
+        self.arrival = ArrivalRule(params)
+        self._omega = 0.0  # last commanded turn rate (the arrival rule predicts the rest heading)
 
     def in_reverse_region(self, qx: float, qy: float, phi: float | None = None) -> bool:
         """R = { q : x · s_d(q; a′) > ε } in the goal frame."""
@@ -81,6 +171,8 @@ class Controller:
 
     def reset(self) -> None:
         self.guard = None
+        self.arrival.reset()
+        self._omega = 0.0
 
     def compute(self, x: float, y: float, theta: float, t: float) -> Command:
         p = self.p
@@ -88,8 +180,13 @@ class Controller:
         qx, qy = f.to_goal(x, y)
         th = wrap(theta - f.gtheta)
         r = math.hypot(qx, qy)
-        if r <= p.arrive_position_m and abs(th) <= p.arrive_heading_rad:
+        if self.arrival.update(t, r, th, self._omega):
+            self._omega = 0.0
             return Command(0.0, 0.0, self.guard.sigma if self.guard else 1, 0.0, th, True, None)
+        if self.arrival.final:
+            v, w, ref = final_approach(qx, qy, th, p)
+            self._omega = w
+            return Command(v, w, self.guard.sigma if self.guard else 1, ref, wrap(th - ref), False, None)
 
         smp = f.sample(qx, qy)
         sigma = 1
@@ -116,4 +213,5 @@ class Controller:
             k = p.omega_max / abs(omega)
             v *= k
             omega *= k
+        self._omega = omega
         return Command(v, omega, sigma, theta_d, err, False, smp)
