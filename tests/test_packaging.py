@@ -4,6 +4,7 @@ folder outside the checkout — shipped configs found by name, LICENSE and versi
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -25,7 +26,13 @@ def installed(tmp_path_factory) -> Path:
                           timeout=60).stdout.strip()
     deps = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
     (Path(site) / "_robotd_test_deps.pth").write_text("\n".join(sorted(deps)) + "\n")
-    r = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "--no-deps", str(ROOT)],
+    # build from a copy of the tracked files: an in-tree build would leave build/ in the checkout
+    src = tmp_path_factory.mktemp("src")
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        (src / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / f, src / f)
+    r = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "--no-deps", str(src)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     return venv
