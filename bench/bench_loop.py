@@ -33,7 +33,8 @@ def main() -> None:
     cfg = replace(
         cfg,
         controller=replace(cfg.controller, arrive_position_m=-1.0),
-        loop=replace(cfg.loop, rate_hz=args.rate, mission_timeout_s=args.seconds),
+        # an endless mission: no stall watchdog (it would end it once the robot sits at the goal)
+        loop=replace(cfg.loop, rate_hz=args.rate, mission_timeout_s=args.seconds, stall_window_s=0.0),
     )
     loop = runtime.build(cfg, 1.0)
     tmp = None

@@ -55,7 +55,7 @@ def endless(tmp: Path, seconds: float, rate: float, telemetry: bool, foxglove: b
     tel = replace(cfg.telemetry, enabled=telemetry, log_dir=str(tmp), listen=("tcp/127.0.0.1:0",),
                   foxglove="127.0.0.1:0" if foxglove else None)
     return replace(cfg, controller=replace(cfg.controller, arrive_position_m=-1.0),
-                   loop=replace(cfg.loop, rate_hz=rate, mission_timeout_s=seconds), telemetry=tel)
+                   loop=replace(cfg.loop, rate_hz=rate, mission_timeout_s=seconds, stall_window_s=0.0), telemetry=tel)
 
 
 def loop_run(cfg: config.Config, speed: float = 1.0, client: bool = False) -> dict:
