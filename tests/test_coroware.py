@@ -217,7 +217,9 @@ def test_the_board_receives_the_hand_computed_ticks():
 
     async def main():
         fw = Board(None, KIN)
-        sink = CorowareSerialSink(fw.path, 19200, KIN, reply_timeout_s=1.0, resend_s=10.0)
+        # plain rounding: sub-tick commands would carry each remainder into the next command
+        # (tests/test_hwpath_subtick.py checks those on the wire)
+        sink = CorowareSerialSink(fw.path, 19200, KIN, reply_timeout_s=1.0, resend_s=10.0, subtick=False)
         try:
             await fw.start()
             await sink.open()

@@ -89,9 +89,11 @@ def test_hardware_plant_lands_within_the_lab_bar_on_several_seeds():
         assert res.duration_s <= 25.0 and res.min_clearance_m > 0
 
 
-def test_a_pose_source_faster_than_any_clock_still_lets_sigterm_in(tmp_path):
+def test_a_pose_source_far_faster_than_the_loop_still_lets_sigterm_in(tmp_path):
     data = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
-    data["pose_source"]["rate_hz"] = 1e7
+    # the config caps the rate at 10 kHz (a run's work stays bounded), still 100× the tick rate:
+    # the source is always behind its schedule and never sleeps (tests/test_signals.py floods harder)
+    data["pose_source"]["rate_hz"] = 1e4
     data["telemetry"] = {"enabled": False}
     data["loop"]["mission_timeout_s"] = 60
     p = tmp_path / "c.yaml"

@@ -246,11 +246,17 @@ def test_sweep_json_csv_figure_and_rerun_with_sim_start(tmp_path):
     matches = []
     for lim in (None, cfg.limits):
         ref = run_sweep(cfg, one, SweepParams(dt=DT, duration_s=DURATION, limits=lim))
-        matches.append(SIM_REASON[OUTCOMES[int(ref.outcome[0])]] == sim["reason"]
-                       and math.hypot(sim["final_pose"]["x"] - ref.x[0], sim["final_pose"]["y"] - ref.y[0]) <= 1e-3)
-    assert any(matches), matches
+        outcome = OUTCOMES[int(ref.outcome[0])]
+        # `robotd sim` runs the daemon's stall watchdog: a start the sweep classes as stalled at a
+        # critical point ends there "stalled", a few seconds into its crawl towards the point
+        if outcome == "stalled" and sim["reason"] == "stalled":
+            matches.append(math.hypot(sim["final_pose"]["x"] - ref.x[0], sim["final_pose"]["y"] - ref.y[0]) <= 0.02)
+        else:
+            matches.append(SIM_REASON[outcome] == sim["reason"] and math.hypot(
+                sim["final_pose"]["x"] - ref.x[0], sim["final_pose"]["y"] - ref.y[0]) <= 1e-3)
+    assert any(matches), (matches, sim["reason"], sim.get("detail"))
     assert s.returncode == (0 if sim["reason"] == "arrived" else 1)
-    if matches[0]:  # the sim without limits: the very start the sweep reported
+    if matches[0] and sim["reason"] != "stalled":  # the sim without limits: the very start the sweep reported
         assert sim["reason"] == "timeout"
         assert math.hypot(sim["final_pose"]["x"] - worst["final_pose"]["x"],
                           sim["final_pose"]["y"] - worst["final_pose"]["y"]) <= 1e-3

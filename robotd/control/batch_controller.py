@@ -33,8 +33,12 @@ class BatchGuard:
         self.sigma = np.where(start_in_region, -1, 1).astype(np.int8)
         self.entered_at = np.full(start_in_region.shape, np.nan)  # NaN: not in R (None in the scalar guard)
 
-    def update(self, t: float, in_region: np.ndarray) -> np.ndarray:
+    def update(self, t: float, in_region: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """One step; robots not ``active`` (arrived, or in their final approach: the scalar
+        controller does not consult its guard then) keep their state."""
         fwd = self.sigma > 0
+        if active is not None:
+            fwd = fwd & active
         ent = self.entered_at
         first = fwd & in_region & np.isnan(ent)
         flip = fwd & in_region & ~first & (t - ent >= self.delta)
@@ -46,6 +50,61 @@ class BatchGuard:
         self.sigma, self.entered_at = self.sigma[idx], self.entered_at[idx]
 
 
+class BatchArrival:
+    """``ArrivalRule`` for every robot: the errors averaged over the last ``arrive_window_s``, the
+    target (margin × tolerance) and the settle time inside the tolerance, the final-approach flag.
+    All robots of a batch share the time steps, so the window is one list of per-step arrays."""
+
+    def __init__(self, params: ControllerParams):
+        self.p = params
+        self.window: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self.since: float | None = None
+        self.inside_since: np.ndarray | None = None  # NaN: not inside the tolerance
+        self.final: np.ndarray | None = None
+
+    def keep(self, idx: np.ndarray) -> None:
+        self.window = [(s, r[idx], h[idx]) for s, r, h in self.window]
+        if self.inside_since is not None:
+            self.inside_since, self.final = self.inside_since[idx], self.final[idx]
+
+    def update(self, t: float, r: np.ndarray, th: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        p = self.p
+        if self.since is None:
+            self.since = t
+            self.inside_since = np.full(r.shape, np.nan)
+            self.final = np.zeros(r.shape, bool)
+        w = self.window
+        w.append((t, r, th))
+        while w[0][0] < t - p.arrive_window_s:
+            w.pop(0)
+        far = r > 2.0 * max(p.arrive_position_m, p.final_radius_m)
+        n = len(w)
+        mr = sum(s[1] for s in w) / n
+        mh = np.abs(sum(s[2] for s in w) / n + omega * p.arrive_coast_s)
+        final = np.where(mr <= p.final_radius_m, True, np.where(mr > 2.0 * p.final_radius_m, False, self.final))
+        self.final = final & ~far
+        outside = (far | (mr > p.arrive_position_m) | (mh > p.arrive_heading_rad)
+                   | (t - self.since < p.arrive_window_s))
+        target = (~outside & (mr <= p.arrive_margin * p.arrive_position_m)
+                  & (mh <= p.arrive_margin * p.arrive_heading_rad))
+        ins = np.where(outside, np.nan, np.where(np.isnan(self.inside_since), t, self.inside_since))
+        self.inside_since = ins
+        return target | (~outside & (t - ins >= p.arrive_settle_s))
+
+
+def final_approach(qx: np.ndarray, qy: np.ndarray, th: np.ndarray, p: ControllerParams):  # noqa: ANN201
+    """The twin of :func:`robotd.control.controller.final_approach`: (v, ω, heading reference)."""
+    g, rf = p.final_gain, max(p.final_radius_m, 1e-9)
+    vmax = p.k1 * np.tanh(np.hypot(qx, qy))
+    v = np.clip(-g * qx, -vmax, vmax)
+    dz = 0.25 * p.arrive_margin * p.arrive_position_m
+    ey = np.copysign(np.maximum(0.0, np.abs(qy) - dz), qy)
+    sign = np.where(v != 0.0, np.copysign(1.0, v), 1.0)
+    ref = -sign * np.arctan(ey / rf) * np.minimum(1.0, np.abs(qx) / rf)
+    w = np.clip(-g * wrap(th - ref), -p.omega_max, p.omega_max)
+    return v, w, ref
+
+
 class BatchController:
     """``Controller.compute`` for a batch of poses at one time ``t``."""
 
@@ -53,6 +112,8 @@ class BatchController:
         self.field = field
         self.p = params
         self.guard: BatchGuard | None = None
+        self.arrival = BatchArrival(params)
+        self._omega: np.ndarray | None = None  # last commanded turn rate per robot
 
     def in_reverse_region(self, qx: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """R = { q : x · s_d(q; a′) > ε } in the goal frame."""
@@ -62,6 +123,9 @@ class BatchController:
         """Keep only the robots at ``idx`` (the others left the batch)."""
         if self.guard is not None:
             self.guard.keep(idx)
+        self.arrival.keep(idx)
+        if self._omega is not None:
+            self._omega = self._omega[idx]
 
     def compute(self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, t: float) -> BatchCommand:
         p = self.p
@@ -69,7 +133,10 @@ class BatchController:
         qx, qy = f.to_goal(x, y)
         th = wrap(theta - f.gtheta)
         r = np.hypot(qx, qy)
-        arrived = (r <= p.arrive_position_m) & (np.abs(th) <= p.arrive_heading_rad)
+        if self._omega is None:
+            self._omega = np.zeros(r.shape)
+        arrived = self.arrival.update(t, r, th, self._omega)
+        final = self.arrival.final & ~arrived
 
         smp = f.sample(qx, qy)
         if p.hybrid:
@@ -77,7 +144,7 @@ class BatchController:
             if self.guard is None:
                 self.guard = BatchGuard(p.delta_s, inside)
             # (robots arriving now leave the batch, so their guard state no longer matters)
-            sigma = self.guard.update(t, inside)
+            sigma = self.guard.update(t, inside, ~arrived & ~final)
         else:
             sigma = np.ones(x.shape, np.int8)
 
@@ -97,8 +164,14 @@ class BatchController:
             k = np.where(aw > p.omega_max, p.omega_max / aw, 1.0)
             v = v * k
             omega = omega * k
+        if final.any():
+            fv, fw, ref = final_approach(qx, qy, th, p)
+            v = np.where(final, fv, v)
+            omega = np.where(final, fw, omega)
+            err = np.where(final, wrap(th - ref), err)
         if arrived.any():
             v = np.where(arrived, 0.0, v)
             omega = np.where(arrived, 0.0, omega)
             err = np.where(arrived, th, err)
+        self._omega = omega
         return BatchCommand(v, omega, sigma, err, arrived)
