@@ -27,5 +27,6 @@ def test_demo_without_spikes_and_a_bad_baud():
     s = loop.summary() | true_pose_summary(loop, cfg.goal)
     assert s["plant"]["spiked_frames"] == 0 and not s["plant"]["spikes"] and s["arrived"], s.get("detail")
     bad = robotd("demo", "--baud", "50", cwd=ROOT)
-    assert bad.returncode == 2 and bad.stderr.strip().startswith("robotd: error: --baud: 50 is not a standard baud rate")
+    assert bad.returncode == 2
+    assert bad.stderr.strip().startswith("robotd: error: --baud: 50 is not a standard baud rate")
     assert len(bad.stderr.strip().splitlines()) == 1
