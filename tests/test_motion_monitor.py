@@ -179,3 +179,27 @@ def test_expected_motion_integral_matches_a_fine_numerical_lag_simulation():
     # and the no-lag end is the plain time-weighted mean of the commands
     plain_v = (0.2 * (0.13 - t0) + 0.5 * (0.31 - 0.13) + 0.0 * 0.06 + 0.4 * (t1 - 0.37)) / (t1 - t0)
     assert abs(ev.now - plain_v) < 1e-9
+
+
+def test_a_drive_fault_suspends_judgement_until_delivered_commands_have_shown():
+    """A frozen board kept its last command while the loop sent others: that disagreement is the
+    link's, not the wiring's. The monitor stays quiet for a window plus the lag after the fault."""
+    from robotd.runtime.adapters import PoseSample
+    from robotd.runtime.monitors.base import Tick
+    from robotd.runtime.monitors.motion import MotionMonitor, MotionParams
+
+    def run(fault_at):
+        mon = MotionMonitor(MotionParams())
+        for k in range(300):  # 3 s at 100 Hz: the robot keeps 0.5 m/s while told 0.2 m/s from 1 s on
+            t = k * 0.01
+            cmd = (0.5, 0.0) if t < 1.0 else (0.2, 0.0)
+            ok = fault_at is None or not fault_at <= t < fault_at + 0.05
+            obey = 1.55  # the board obeys again (0.55 s after the command changed)
+            x = 0.5 * t if t < obey else 0.5 * obey + 0.2 * (t - obey)
+            v = mon.check(Tick(t, t, PoseSample(t, x, 0.0, 0.0), cmd, 0.0 if t < 1.0 else 1.0, drive_ok=ok))
+            if v is not None:
+                return t, v.detail
+        return None
+
+    assert run(None) is not None and "faster than commanded" in run(None)[1]  # no fault: a real disagreement
+    assert run(0.95) is None  # the link failed as the speeds parted: suspended, then the robot obeys

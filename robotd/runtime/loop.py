@@ -95,6 +95,7 @@ class ControlLoop:
         self._prev_at = 0.0
         self._sigma = 1
         self._poses_since_tick = 0  # the flood guard in _consume
+        self._drive_faults = 0  # the drive's fault count at the last tick
         # the per-tick safety checks, in order; the first verdict wins
         self.monitors: list[Monitor] = (default_monitors(params, world, None, gate, source, goal) if monitors is None
                                         else list(monitors))
@@ -189,7 +190,12 @@ class ControlLoop:
             m.finish(State.FAULTED, "fault", f"pose source: {type(e).__name__}: {e}")
             return None
         pose = self.latest
-        tick = Tick(now, t_mission, pose, self._prev, self._prev_at)
+        # a drive may say its link is down (``ready``) or count its faults: then the commands of
+        # late may never have reached the wheels, which monitors comparing motion must know
+        faults = len(getattr(self.sink, "faults", ()))
+        drive_ok = bool(getattr(self.sink, "ready", True)) and faults == self._drive_faults
+        self._drive_faults = faults
+        tick = Tick(now, t_mission, pose, self._prev, self._prev_at, drive_ok=drive_ok)
         if pose is not None:
             self.stats.pose_age.add(now - pose.t)
         verdict = None

@@ -18,6 +18,7 @@ class Tick:
     pose: PoseSample | None  # newest pose the outlier gate accepted (None: none yet)
     prev_command: tuple[float, float]  # (v, ω) last sent to the drive; (0, 0) after a stop
     prev_since: float = 0.0  # clock time it was handed to the drive
+    drive_ok: bool = True  # False: the drive's link failed since the last tick (commands may not have arrived)
     events: list[str] = field(default_factory=list)  # notes for the event log and telemetry
 
     @property

@@ -111,6 +111,7 @@ class MotionMonitor:
         # symptom → (mission time first seen, windows that showed it) in the current run of it
         self._since: dict[str, tuple[float, int]] = {}
         self._judged_up_to: float | None = None  # newest pose time of the last judged window
+        self._quiet_until = -math.inf  # no judgement before (after a drive fault)
 
     def _update_expected(self, tick: Tick) -> None:
         v, w = tick.prev_command
@@ -209,6 +210,14 @@ class MotionMonitor:
         if not self.p.enabled:
             return None
         self._update_expected(tick)
+        if not tick.drive_ok:
+            # the link to the drive failed: what the wheels did meanwhile was not what was sent
+            # (a board keeps its last command). Judge again once a window of delivered commands
+            # and the lag have passed.
+            self._quiet_until = tick.now + self.p.window_s + 3.0 * self.p.lag_s
+            self._since.clear()
+        if tick.now < self._quiet_until:
+            return None
         pose = tick.pose
         if pose is None:
             return None
