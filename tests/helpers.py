@@ -85,21 +85,29 @@ def procs() -> Iterator[Procs]:
         ps.close()
 
 
-def read_stderr_until(proc: subprocess.Popen, needle: str, timeout: float = 30) -> str:
-    """The first stderr line containing ``needle``; AssertionError (with what was seen) on EOF or timeout."""
+def scan_stderr(proc: subprocess.Popen, needle: str, timeout: float = 30) -> tuple[str | None, list[str]]:
+    """(the first stderr line containing ``needle`` or None on EOF / timeout, the lines before it)."""
     deadline = time.monotonic() + timeout
     seen: list[str] = []
     while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stderr], [], [], deadline - time.monotonic())
+        ready, _, _ = select.select([proc.stderr], [], [], max(0.0, deadline - time.monotonic()))
         if not ready:
             break
         line = proc.stderr.readline()
         if needle in line:
-            return line
+            return line, seen
         if not line:
             break
         seen.append(line)
-    raise AssertionError(f"{needle!r} not seen on stderr; got {''.join(seen[-5:])!r}")
+    return None, seen
+
+
+def read_stderr_until(proc: subprocess.Popen, needle: str, timeout: float = 30) -> str:
+    """The first stderr line containing ``needle``; AssertionError (with what was seen) on EOF or timeout."""
+    line, seen = scan_stderr(proc, needle, timeout)
+    if line is None:
+        raise AssertionError(f"{needle!r} not seen on stderr; got {''.join(seen[-5:])!r}")
+    return line
 
 
 class VirtualClock:

@@ -1,14 +1,13 @@
 """Fleet and mission control over Zenoh: three daemons, one router-mode recorder, on loopback."""
 
 import json
-import select
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
 import yaml
-from helpers import CLI, PortTaken, Procs, on_free_port
+from helpers import CLI, PortTaken, Procs, on_free_port, scan_stderr
 
 from robotd.telemetry.bus import BusError, BusSettings, open_session
 from robotd.telemetry.logread import read_log
@@ -20,18 +19,9 @@ PY = CLI
 def wait_line(proc, needle: str, timeout: float = 30) -> str:
     """The first stderr line with ``needle``. A child that died because its port was taken between
     picking and binding raises PortTaken (the caller retries on another port)."""
-    deadline = time.monotonic() + timeout
-    seen = []
-    while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stderr], [], [], deadline - time.monotonic())
-        if not ready:
-            break
-        line = proc.stderr.readline()
-        if needle in line:
-            return line
-        if not line:
-            break
-        seen.append(line)
+    line, seen = scan_stderr(proc, needle, timeout)
+    if line is not None:
+        return line
     text = "".join(seen)
     if "Address already in use" in text:
         proc.wait(timeout=10)

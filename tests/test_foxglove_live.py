@@ -8,7 +8,6 @@ name was ``foxglove.websocket.v1``; current servers speak it as ``foxglove.sdk.v
 
 import asyncio
 import json
-import select
 import struct
 import subprocess
 import sys
@@ -18,7 +17,7 @@ from pathlib import Path
 import pytest
 import websockets
 import yaml
-from helpers import free_port
+from helpers import free_port, read_stderr_until
 from test_foxglove_schemas import conforms
 
 from robotd.telemetry.bus import BusSettings, open_session
@@ -30,17 +29,7 @@ MESSAGE_DATA = 0x01
 
 
 def wait_stderr(proc: subprocess.Popen, needle: str, timeout: float = 30) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stderr], [], [], max(0.0, deadline - time.monotonic()))
-        if not ready:
-            break
-        line = proc.stderr.readline()
-        if needle in line:
-            return line
-        if not line:
-            break
-    raise AssertionError(f"{needle!r} not seen on stderr")
+    return read_stderr_until(proc, needle, timeout)
 
 
 async def watch(url: str, topics: list[str], want: dict[str, int], timeout: float = 30) -> tuple[dict, dict]:
