@@ -41,9 +41,9 @@ class Mutation:
 MUTATIONS = [
     # --- the survivors found by the audit (issue #17) -------------------------------------------
     Mutation("coroware-recover-without-stop", "adapters/coroware.py",
-             '        try:\n            await self._ack("stop")\n        except SinkFault:\n            pass\n'
+             '            try:\n                await self._ack("stop")\n            except SinkFault:\n                pass\n'
              '        delay = 0.05',
-             "        delay = 0.05",
+             "            pass\n        delay = 0.05",
              ("tests/test_coroware.py::test_reset_mid_run_reconnects_and_resumes_when_allowed",
               "tests/test_coroware.py::test_each_fault_stops_the_wheels_and_is_reported"),
              "after a fault the sink reconnects without first stopping the wheels on the line it has"),
