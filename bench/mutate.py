@@ -41,7 +41,8 @@ class Mutation:
 MUTATIONS = [
     # --- the survivors found by the audit (issue #17) -------------------------------------------
     Mutation("coroware-recover-without-stop", "adapters/coroware.py",
-             '            try:\n                await self._ack("stop")\n            except SinkFault:\n                pass\n'
+             '            try:\n                await self._ack("stop")\n'
+             '            except SinkFault:\n                pass\n'
              '        delay = 0.05',
              "            pass\n        delay = 0.05",
              ("tests/test_coroware.py::test_reset_mid_run_reconnects_and_resumes_when_allowed",
@@ -51,7 +52,7 @@ MUTATIONS = [
              'json.dumps(schema).encode())', "json.dumps({}).encode())",
              ("tests/test_telemetry.py::test_recorded_run_reads_back_with_schemas_counts_and_order",),
              "the recorder stores {} as every channel's schema"),
-    Mutation("coroware-ticks-per-m-doubled", "adapters/coroware.py",
+    Mutation("coroware-ticks-per-m-doubled", "robotd/plant/wheels.py",
              "* self.pid_period_s\n", "* self.pid_period_s * 2\n",
              ("tests/test_coroware.py::test_channel_ticks_computed_by_hand",
               "tests/test_coroware.py::test_the_board_receives_the_hand_computed_ticks"),
@@ -109,14 +110,14 @@ MUTATIONS = [
              ("tests/test_vicon.py::test_mission_over_loopback_udp_with_spikes_never_steers_by_a_spike",
               "tests/test_vicon.py::test_spike_rejection_recall_and_false_rejections"),
              "after start-up the outlier gate accepts every pose, spikes included"),
-    Mutation("coroware-clips-each-wheel", "adapters/coroware.py",
+    Mutation("coroware-clips-each-wheel", "robotd/plant/wheels.py",
              "k = min(1.0, self.max_ticks / peak) if peak > 0 else 1.0",
              "k = 1.0\n        left, right = (max(-self.max_ticks, min(self.max_ticks, c)) for c in (left, right))",
              ("tests/test_coroware.py::test_channel_ticks_computed_by_hand",),
              "saturation clips each wheel on its own: the curvature changes"),
     Mutation("sim-source-ignores-the-clock-speed", "adapters/sim.py",
-             "            t += self.period\n            await self.clock.sleep_until(t)",
-             "            t += self.period * self.clock.speed\n            await self.clock.sleep_until(t)",
+             "            t += self.period\n            now = self.clock.now()",
+             "            t += self.period * self.clock.speed\n            now = self.clock.now()",
              ("tests/test_daemon.py::test_run_real_time_and_accelerated_follow_the_simulated_time_path",),
              "the simulated pose source runs at its rate in real time, not mission time: at --speed 5 its "
              "poses come 5× too rarely"),
