@@ -74,11 +74,7 @@ def calibrate(
         raise fail(f"calibrate: {e}", EXIT_NOT_ARRIVED) from None
     result["fitted"] = True
     if write and "drive" in result:
-        data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
-        data.setdefault("drive", {}).update(result["drive"])
-        shutil.copyfile(config, f"{config}.bak")
-        Path(config).write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-        result["written"] = str(config)
+        result["written"] = _write_back(config, "drive", result["drive"])
     if as_json:
         typer.echo(json.dumps(result))
         return
@@ -117,11 +113,7 @@ def _mocap(cfg, config: Path, marks_text: list[str], write: bool, as_json: bool)
         raise fail(f"calibrate --mocap: {e}", EXIT_NOT_ARRIVED) from None
     result["seen"] = seen
     if write:
-        data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
-        data.setdefault("pose_source", {})["mocap_to_world"] = result["mocap_to_world"]
-        shutil.copyfile(config, f"{config}.bak")
-        Path(config).write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-        result["written"] = str(config)
+        result["written"] = _write_back(config, "pose_source", {"mocap_to_world": result["mocap_to_world"]})
     if as_json:
         typer.echo(json.dumps(result))
         return
@@ -129,3 +121,12 @@ def _mocap(cfg, config: Path, marks_text: list[str], write: bool, as_json: bool)
         typer.echo(f"# the marks are {result['length_ratio']:.3f}× as far apart as the mocap says: check "
                    "mocap_to_world.scale (mm → m is 0.001) or the marks", err=True)
     typer.echo(yaml.safe_dump({"pose_source": {"mocap_to_world": result["mocap_to_world"]}}, sort_keys=False).rstrip())
+
+
+def _write_back(config: Path, section: str, values: dict) -> str:
+    """Merge fitted ``values`` into CONFIG's ``section``; the old file is kept as CONFIG.bak."""
+    data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
+    data.setdefault(section, {}).update(values)
+    shutil.copyfile(config, f"{config}.bak")
+    Path(config).write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return str(config)
