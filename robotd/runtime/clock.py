@@ -25,11 +25,15 @@ class ScaledClock:
     """Monotonic time × ``speed`` (1 = real time).
 
     Sleeps are hybrid: asyncio's timer for all but the last ``spin_s`` of real
-    time, then yielding spins. The event loop's timer alone wakes up to ~1 ms
-    late under load; the spin trades a little CPU for sub-100 µs lateness.
+    time, then yielding spins. The event loop's timer wakes up to 1 ms late by
+    construction (epoll's timeout is whole milliseconds, rounded up) plus whatever
+    callbacks are ready at that wake, so the spin covers a little more than that
+    millisecond: 0.8 ms left one tick in 20 late by 0.3–1 ms in the soak's
+    hardware path (per-mission p99 up to 1.15 ms); 1.2 ms keeps it near 0.4 ms
+    for ~12 % more of a core at 200 Hz.
     """
 
-    def __init__(self, speed: float = 1.0, spin_s: float = 0.0008):
+    def __init__(self, speed: float = 1.0, spin_s: float = 0.0012):
         self.speed = float(speed)
         self.spin_s = spin_s
         self._t0 = time.monotonic()
