@@ -62,14 +62,15 @@ async def mission(cfg, fault: str | None, log_dir: Path) -> dict:
         if fault is not None:
             injected["task"] = asyncio.ensure_future(inject())
 
-    loop, fw, _ = await run_demo(cfg, 19200, faults=faults, on_ready=on_ready, log_dir=log_dir)
+    loop, fw, code = await run_demo(cfg, 19200, faults=faults, on_ready=on_ready, log_dir=log_dir)
     if "task" in injected:
         injected["task"].cancel()
     s = loop.summary()
     events = [e for _, e in loop.events]
     return {"fault": fault, "reason": s["reason"], "arrived": s["arrived"], "stopped": s["stopped"],
             "detail": s.get("detail", ""), "p99_ms": s["loop"]["lateness_p99_ms"],
-            "held": any("stale pose" in e for e in events), "rejected": s["pose"].get("rejected", 0)}
+            "held": any("stale pose" in e for e in events), "rejected": s["pose"].get("rejected", 0),
+            "signal_exit": code}
 
 
 def fault_ok(m: dict) -> bool:
@@ -103,6 +104,9 @@ def main() -> int:
                 fault, k = FAULTS[k % len(FAULTS)], k + 1
                 next_fault += args.fault_every
             m = asyncio.run(mission(cfg, fault, Path(tmp)))
+            if m["signal_exit"]:  # the daemon's handler turned SIGINT/SIGTERM into a stopped mission
+                print(f"soak: interrupted after {len(missions)} missions (wheels stopped)", file=sys.stderr)
+                return m["signal_exit"]
             for f in Path(tmp).glob("*.mcap"):  # keep the disk flat too; the recorder's work is done
                 f.unlink()
             m["rss_mb"] = rss_mb()
