@@ -69,6 +69,7 @@ async def mission(cfg, fault: str | None, log_dir: Path) -> dict:
     events = [e for _, e in loop.events]
     return {"fault": fault, "reason": s["reason"], "arrived": s["arrived"], "stopped": s["stopped"],
             "detail": s.get("detail", ""), "p99_ms": s["loop"]["lateness_p99_ms"],
+            "max_ms": s["loop"]["lateness_max_ms"], "ticks": s["loop"]["ticks"],
             "held": any("stale pose" in e for e in events), "rejected": s["pose"].get("rejected", 0),
             "signal_exit": code}
 
@@ -114,9 +115,10 @@ def main() -> int:
             missions.append(m)
             if base is None and m["t_min"] >= args.warmup:
                 base = m["rss_mb"]
-            if not args.json:
-                print(f"{m['t_min']:6.2f} min  {m['fault'] or '-':7s} {m['reason']:8s} stopped={m['stopped']} "
-                      f"p99={m['p99_ms']:.3f} ms  rss={m['rss_mb']:.1f} MB", file=sys.stderr)
+            # progress on stderr in both modes: stdout is the JSON's, and an hour is long
+            print(f"{m['t_min']:6.2f} min  {m['fault'] or '-':7s} {m['reason']:8s} stopped={m['stopped']} "
+                  f"p99={m['p99_ms']:.3f} ms max={m['max_ms']:.2f} ms ticks={m['ticks']}  rss={m['rss_mb']:.1f} MB",
+                  file=sys.stderr)
     faulted = [m for m in missions if m["fault"]]
     out = {
         "minutes": args.minutes, "missions": len(missions), "faults": len(faulted),
@@ -127,6 +129,10 @@ def main() -> int:
         "p99_lateness_worst_ms": max((m["p99_ms"] for m in missions), default=0.0),
         "p99_lateness_median_ms": sorted(m["p99_ms"] for m in missions)[len(missions) // 2] if missions else 0.0,
         "unhandled": [m for m in faulted if not fault_ok(m)],
+        # which missions missed the lateness target, and how short they were: a mission a fault
+        # ends after 300 ticks has its p99 set by its 3rd-worst tick
+        "over_1ms": [{k: m[k] for k in ("t_min", "fault", "reason", "ticks", "p99_ms", "max_ms")}
+                     for m in missions if m["p99_ms"] > 1.0],
     }
     print(json.dumps(out, indent=None if args.json else 1))
     ok = (out["faults_handled"] == out["faults"] and (out["rss_growth_mb"] is None or out["rss_growth_mb"] <= 1.0)

@@ -238,8 +238,11 @@ def test_run_real_time_and_accelerated_follow_the_simulated_time_path(tmp_path):
         assert r.returncode == 0, r.stdout + r.stderr
         s = json.loads(r.stdout)
         assert s["arrived"] and s["stopped"] and s["loop"]["ticks"] > 100 and s["min_clearance_m"] > 0
-        # the sim source keeps its rate in mission time (it catches up after a late wake-up, never skips)
-        assert s["pose"]["received"] >= 0.9 * 200 * s["duration_s"], s["pose"]
+        # the sim source runs at its rate in mission time. It skips the frames it is too late for
+        # (a mocap does not send old frames in a burst), so a loaded machine at 5× delivers less:
+        # 0.73–0.77 of 200 Hz with two busy loops on 2 cores. A source on the real-time clock would
+        # deliver 0.2 at 5×; half is the line between the two.
+        assert s["pose"]["received"] >= 0.5 * 200 * s["duration_s"], s["pose"]
         calls = recorded(rec)
         sends = [q[0] for q in calls if q[1] == "send"]
         worst_gap = max(b - a for a, b in zip(sends, sends[1:]))
