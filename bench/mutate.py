@@ -134,6 +134,19 @@ MUTATIONS = [
              "return (time.monotonic() - self._t0) * self.speed", "return time.monotonic() - self._t0",
              ("tests/test_clock_limits.py::test_scaled_clock_runs_speed_times_the_monotonic_clock",),
              "--speed N runs in real time"),
+    Mutation("recorder-ignores-the-quiet-window", "robotd/telemetry/recorder.py",
+             "                if self.quiet.open_for() > 0:\n                    credit = 0",
+             "                if True:\n                    credit = 0",
+             ("tests/test_recorder_quiet.py::test_the_recorder_writes_between_ticks_not_into_them",),
+             "the recorder writes while the loop is about to tick (the soak's p99 tail)"),
+    Mutation("recorder-one-message-per-tick", "robotd/telemetry/recorder.py",
+             "credit = MIN_PER_TICK - 1 if self.quiet.open_for() <= 0 else 0", "credit = 0",
+             ("tests/test_recorder_quiet.py::test_a_loop_that_stops_ticking_with_the_window_closed_does_not_stop_the_log",),
+             "a loop that leaves no window gets one message written per tick (the queue overflows)"),
+    Mutation("recorder-waits-for-a-tick-forever", "robotd/telemetry/quiet.py",
+             "self._tick_over.wait(timeout)", "self._tick_over.wait()",
+             ("tests/test_recorder_quiet.py::test_a_loop_that_stops_ticking_with_the_window_closed_does_not_stop_the_log",),
+             "a loop that stops ticking with the window closed stops the log"),
 ]
 
 

@@ -6,7 +6,8 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 N=${1:-20}
 shift || true
-FILES=(tests/test_daemon.py tests/test_vicon.py tests/test_fleet.py tests/test_telemetry.py tests/test_coroware.py)
+FILES=(tests/test_daemon.py tests/test_vicon.py tests/test_fleet.py tests/test_telemetry.py tests/test_coroware.py
+       tests/test_recorder_quiet.py)
 PY=${PYTHON:-python3}
 
 busy=()

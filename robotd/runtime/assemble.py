@@ -67,6 +67,7 @@ def attach_telemetry(loop: ControlLoop, cfg: Config) -> None:
             rec = Recorder(session, f"{PREFIX}/{cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
                            metadata=log_metadata(cfg)).start()
             loop.counters_extra = rec.counters
+            loop.quiet = rec.quiet
         fox = start_foxglove(session, s, cfg.robot_id)
     except BaseException:
         if rec is not None:

@@ -26,7 +26,12 @@ from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, default_monitors
 from robotd.runtime.outliers import OutlierGate
 from robotd.runtime.stats import LoopStats
+from robotd.telemetry.quiet import QuietWindow
 from robotd.telemetry.stages import StageTelemetry
+
+# The recorder pauses this long before a tick's deadline beyond the clock's spin: the asyncio
+# timer that ends the sleep wakes up to ~1 ms late, and the spin covers that (runtime/clock.py).
+QUIET_LEAD_S = 0.0005
 
 FLOOD_POSES = 100  # poses between two ticks beyond which the pose consumer yields to the event loop
 
@@ -76,6 +81,7 @@ class ControlLoop:
         self.gate = gate
         self.tel = telemetry
         self.counters_extra: Callable[[], dict] | None = None  # e.g. the recorder's drops
+        self.quiet: QuietWindow | None = None  # an in-process recorder's: it pauses near each tick
         self._last: tuple | None = None  # (pose, controller command, limited command, prev) of this tick
         self._published_state = ""
         self.raw_count = 0
@@ -234,11 +240,15 @@ class ControlLoop:
         consumer = asyncio.ensure_future(self._consume())
         t0 = clock.now()
         sched = TickSchedule(t0, period)
+        quiet_lead = getattr(clock, "spin_s", 0.0) + QUIET_LEAD_S  # a clock that never spins: the margin
         self.mission.start()
         next_progress = t0 + 0.25 * clock.speed
         try:
             while not self.mission.done:
                 deadline = sched.deadline
+                if self.quiet is not None:
+                    real_left = (deadline - clock.now()) / clock.speed
+                    self.quiet.close_at(time.monotonic() + real_left - quiet_lead)
                 await clock.sleep_until(deadline)
                 now = clock.now()
                 self._poses_since_tick = 0
@@ -293,6 +303,8 @@ class ControlLoop:
                 # give the mission's objects back to the collector: frozen ones are never freed,
                 # and a daemon serving missions for days would keep every mission's garbage
                 gc.unfreeze()
+                if self.quiet is not None:
+                    self.quiet.release()
                 await self.source.close()
                 await self.sink.close()
         if self.on_progress is not None:

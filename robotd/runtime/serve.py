@@ -44,6 +44,7 @@ class Server:
         self.shared: dict = {}  # the simulated robot (if any) persists across missions
         self.loop_task: asyncio.Task | None = None
         self.current = None
+        self.quiet = None  # the recorder's QuietWindow, while one runs
         self.missions = 0
         self.last: dict | None = None
         self.goal: Pose | None = None
@@ -113,6 +114,7 @@ class Server:
             r = self.shared["sim_robot"]
             cfg = replace(cfg, start=Pose(*r.pose()))
         loop = runtime.build(cfg, self.speed, shared=self.shared)
+        loop.quiet = self.quiet
         if self.bus is not None:
             runtime.attach_stage_telemetry(loop, cfg, self.bus.publish, self.missions + 1)
         self.current, self.goal = loop, cfg.goal
@@ -149,6 +151,7 @@ class Server:
             name = f"{self.cfg.robot_id}-serve-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
             rec = Recorder(session, f"{PREFIX}/{self.cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
                            metadata=runtime.log_metadata(self.cfg)).start()
+            self.quiet = rec.quiet  # every mission's loop keeps the recorder off its ticks
         qbs = [session.declare_queryable(self.mission_key(op), partial(self._on_query, op))
                for op in ("start", "abort", "status")]
         stop = asyncio.Event()

@@ -26,9 +26,13 @@ import msgspec
 from mcap.writer import CompressionType, Writer
 
 from robotd.telemetry.bus import PREFIX, read_wall_attachment
+from robotd.telemetry.quiet import QuietWindow
 from robotd.telemetry.schemas import compile_all, schema_for, valid
 
 MISSION_METADATA = "robotd.mission"
+TICK_WAIT_S = 0.02  # longest wait for a tick to end: a stalled loop never stops the log
+MIN_PER_TICK = 8  # messages written per tick even when the loop leaves no window at all
+FLUSH_NEEDS_S = 0.003  # a chunk flush holds the GIL ~1-3 ms: start it when a tick has just ended
 _decode = msgspec.json.Decoder().decode  # ~3x json.loads: the recorder validates every message
 
 
@@ -118,6 +122,7 @@ class Recorder:
         self.dropped = 0
         self.received = 0
         self.batch_s = 0.05
+        self.quiet = QuietWindow()  # a control loop in this process closes it before each tick
         self._stop = threading.Event()
         self._arrived = threading.Event()  # set when `received` reaches `_expect`
         self._expect = 1 << 62
@@ -142,24 +147,30 @@ class Recorder:
 
     def _run(self) -> None:
         # Wake every `batch_s` and drain everything queued, rather than waking per message:
-        # each wake-up competes for the GIL with the control loop's thread.
+        # each wake-up competes for the GIL with the control loop's thread. Write only while the
+        # loop's quiet window is open (see robotd.telemetry.quiet).
         last_flush = time.monotonic()
         dirty = False
         stopping = False
         while not stopping:
             stopping = self._stop.wait(self.batch_s)
-            n = 0
+            credit = 0  # messages still allowed while the window is closed
             while self.q:
+                if self.quiet.open_for() > 0:
+                    credit = 0
+                elif credit:
+                    credit -= 1
+                else:
+                    self.quiet.wait(TICK_WAIT_S)
+                    # a loop whose window never opens (a very high rate) still gets a few per tick
+                    credit = MIN_PER_TICK - 1 if self.quiet.open_for() <= 0 else 0
                 sample, log_ns = self.q.popleft()
                 self.log.record(str(sample.key_expr), sample.payload.to_bytes(), log_ns,
                                 read_wall_attachment(sample.attachment))
                 dirty = True
-                n += 1
-                if n % 16 == 0:
-                    # hand the GIL back now and then: a control tick due meanwhile would otherwise
-                    # wait for the whole batch (up to the interpreter's 5 ms switch interval)
-                    time.sleep(0)
             if dirty and time.monotonic() - last_flush >= self.flush_s:
+                # a chunk flush is the longest hold (~1-3 ms): start it early in a window
+                self.quiet.wait(TICK_WAIT_S, need=FLUSH_NEEDS_S)
                 self.log.flush()
                 last_flush, dirty = time.monotonic(), False
         self.log.close()
