@@ -74,10 +74,23 @@ def demo(cfg=None, resume=False, on_ready=None, **drive):
 
 
 def at(t: float, action):
-    """on_ready hook: run ``action(fw, loop)`` at mission time t (on the demo's clock)."""
+    """on_ready hook: run ``action(fw, loop)`` ``t`` seconds into the mission (on the demo's clock).
+    Counted from the mission's start, not the clock's: opening the port and the first pose take
+    longer on a loaded machine, and a fault 0.5 s earlier on the path hits the robot where it
+    passes the obstacle with 8 cm to spare (a CI run ended "outside free space" that way)."""
     def ready(fw, loop):
+        started = asyncio.Event()
+        start = loop.mission.start
+
+        def start_and_tell():
+            start()
+            started.set()
+
+        loop.mission.start = start_and_tell
+
         async def later():
-            await loop.clock.sleep_until(t)
+            await started.wait()
+            await loop.clock.sleep_until(loop.clock.now() + t)
             action(fw, loop)
         ready.task = asyncio.ensure_future(later())
     return ready
