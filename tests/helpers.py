@@ -174,3 +174,24 @@ def coloured_share(rgb, rows: slice = slice(None), cols: slice = slice(None)) ->
     """The share of a region's pixels in colour (see :func:`png_content`)."""
     part = rgb[rows, cols]
     return float(((part.max(axis=-1) - part.min(axis=-1)) > 60).mean())
+
+
+def mission_time(loop, t: float):  # noqa: ANN001, ANN201 — a ControlLoop; returns a coroutine
+    """A coroutine that returns ``t`` s into ``loop``'s mission (on its clock), counted from the
+    mission's start, not the clock's: opening the port and the first pose take longer on a loaded
+    machine. Call it before the loop runs (it hooks ``loop.mission.start``)."""
+    import asyncio
+
+    started = asyncio.Event()
+    start = loop.mission.start
+
+    def start_and_tell() -> None:
+        start()
+        started.set()
+
+    loop.mission.start = start_and_tell
+
+    async def wait() -> None:
+        await started.wait()
+        await loop.clock.sleep_until(loop.clock.now() + t)
+    return wait()

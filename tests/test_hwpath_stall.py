@@ -6,6 +6,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from helpers import mission_time
+
 from robotd import config
 from robotd.config.plant import with_preset
 from robotd.control.limits import Limits
@@ -81,15 +83,10 @@ def test_stale_pose_hold_ends_stalled_naming_it_and_the_progress_line_shows_the_
     loop = runtime.build(cfg, speed=1, on_progress=lambda p: states.append(p.state))
 
     async def main():
-        started = asyncio.Event()
-        start = loop.mission.start
-        loop.mission.start = lambda: (start(), started.set())
+        when = mission_time(loop, 1.0)  # after the watchdog's 0.5 s warm-up
 
         async def kill_stream():
-            # 1 s of mission time (not of the clock, which starts before the port opens): after
-            # the watchdog's 0.5 s warm-up, and the window below is counted from the mission's start
-            await started.wait()
-            await loop.clock.sleep_until(loop.clock.now() + 1.0)
+            await when
             loop.source.paused = True
         task = asyncio.ensure_future(kill_stream())
         try:

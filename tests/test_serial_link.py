@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from helpers import mission_time
 
 from robotd import config
 from robotd.runtime.mission import State
@@ -79,18 +80,10 @@ def at(t: float, action):
     longer on a loaded machine, and a fault 0.5 s earlier on the path hits the robot where it
     passes the obstacle with 8 cm to spare (a CI run ended "outside free space" that way)."""
     def ready(fw, loop):
-        started = asyncio.Event()
-        start = loop.mission.start
-
-        def start_and_tell():
-            start()
-            started.set()
-
-        loop.mission.start = start_and_tell
+        when = mission_time(loop, t)
 
         async def later():
-            await started.wait()
-            await loop.clock.sleep_until(loop.clock.now() + t)
+            await when
             action(fw, loop)
         ready.task = asyncio.ensure_future(later())
     return ready
