@@ -4,7 +4,7 @@ mission at 200 Hz, with a fault injected every minute, rotating through: a seria
 NAKs a command), a mocap stream cut (0.5 s of dropped frames) and a spike burst (a second of 30 %
 spiked frames).
 
-    python bench/soak.py [--minutes 60] [--fault-every 60] [--warmup 2] [--json]
+    python bench/soak.py [--minutes 60] [--fault-every 60] [--warmup 2] [--realtime-priority N] [--json]
 
 Reports the process RSS after warm-up and at the end (growth), every fault mission's outcome and
 whether its wheels were stopped, and the worst per-mission p99 lateness. Exit 1 if a target is
@@ -71,7 +71,7 @@ async def mission(cfg, fault: str | None, log_dir: Path) -> dict:
             "detail": s.get("detail", ""), "p99_ms": s["loop"]["lateness_p99_ms"],
             "max_ms": s["loop"]["lateness_max_ms"], "ticks": s["loop"]["ticks"],
             "held": any("stale pose" in e for e in events), "rejected": s["pose"].get("rejected", 0),
-            "signal_exit": code}
+            "signal_exit": code, "scheduling": s["loop"]["scheduling"]}
 
 
 def fault_ok(m: dict) -> bool:
@@ -90,10 +90,18 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--fault-every", type=float, default=60.0, help="seconds between injected faults")
     ap.add_argument("--warmup", type=float, default=2.0, help="minutes before the RSS baseline is taken")
+    ap.add_argument("--realtime-priority", type=int, default=0,
+                    help="run the loop's thread SCHED_FIFO at this priority (loop.realtime_priority; 0: normal)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     cfg = config.load(ROOT / "configs" / "sim.yaml")
-    cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=200.0))
+    cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=200.0, realtime_priority=args.realtime_priority))
+    from robotd.runtime.priority import LoopPriority
+
+    problem = LoopPriority(args.realtime_priority).problem()
+    if problem:
+        print(f"soak: --realtime-priority: {problem}", file=sys.stderr)
+        return 2
     t0 = time.monotonic()
     next_fault, k = t0 + args.fault_every, 0
     base = None
@@ -121,7 +129,8 @@ def main() -> int:
                   file=sys.stderr)
     faulted = [m for m in missions if m["fault"]]
     out = {
-        "minutes": args.minutes, "missions": len(missions), "faults": len(faulted),
+        "minutes": args.minutes, "missions": len(missions),
+        "scheduling": sorted({m["scheduling"] for m in missions}), "faults": len(faulted),
         "faults_handled": sum(fault_ok(m) for m in faulted),
         "clean_missions_arrived": sum(m["arrived"] for m in missions if not m["fault"]),
         "rss_after_warmup_mb": base, "rss_end_mb": missions[-1]["rss_mb"] if missions else None,

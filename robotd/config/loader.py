@@ -313,6 +313,7 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
         stall_window_s=lp.number("stall_window_s", 3.0, ge=0),
         stall_progress_m=lp.number("stall_progress_m", 0.002, gt=0),
         stall_progress_deg=lp.number("stall_progress_deg", 0.5, gt=0),
+        realtime_priority=lp.integer("realtime_priority", 0, ge=0, le=99),
     )
     lp.done()
     motion = _motion_monitor(top.section("monitors"))

@@ -19,6 +19,7 @@ from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
 from robotd.runtime.monitors import default_monitors
 from robotd.runtime.outliers import OutlierGate
+from robotd.runtime.priority import LoopPriority
 from robotd.telemetry.bus import PREFIX, Bus, BusError, open_session
 from robotd.telemetry.recorder import Recorder
 from robotd.telemetry.stages import StageTelemetry
@@ -30,6 +31,9 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
           clock: ScaledClock | None = None, shared: dict | None = None) -> ControlLoop:
     """The loop with its adapters. ``shared`` pre-seeds what adapters share (the demo puts the
     simulated robot behind the mock firmware there, so the sim source sees the same robot)."""
+    problem = LoopPriority(cfg.loop.realtime_priority).problem()
+    if problem:  # before any adapter opens: nothing to undo
+        raise ConfigError("loop.realtime_priority", problem)
     clock = clock or ScaledClock(speed)
     ctx = AdapterContext(clock=clock, start=cfg.start, seed=cfg.sim.seed, loop_rate_hz=cfg.loop.rate_hz,
                          shared=shared if shared is not None else {})

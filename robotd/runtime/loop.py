@@ -25,6 +25,7 @@ from robotd.runtime.clock import Clock, TickSchedule
 from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, default_monitors
 from robotd.runtime.outliers import OutlierGate
+from robotd.runtime.priority import LoopPriority
 from robotd.runtime.stats import LoopStats
 from robotd.telemetry.quiet import QuietWindow
 from robotd.telemetry.stages import StageTelemetry
@@ -47,6 +48,7 @@ class LoopParams:
     stall_window_s: float = 3.0  # no progress for this long ends the mission "stalled" (0: never)
     stall_progress_m: float = 0.002  # progress = the best distance improving by this much …
     stall_progress_deg: float = 0.5  # … or the best heading error by this much
+    realtime_priority: int = 0  # > 0: the loop's thread runs SCHED_FIFO at this priority (runtime/priority.py)
 
 
 @dataclass
@@ -82,6 +84,7 @@ class ControlLoop:
         self.tel = telemetry
         self.counters_extra: Callable[[], dict] | None = None  # e.g. the recorder's drops
         self.quiet: QuietWindow | None = None  # an in-process recorder's: it pauses near each tick
+        self.scheduling = "normal"  # what the loop's thread ran under: "normal" or "fifo:<priority>"
         self._last: tuple | None = None  # (pose, controller command, limited command, prev) of this tick
         self._published_state = ""
         self.raw_count = 0
@@ -176,6 +179,17 @@ class ControlLoop:
             self.stopped = True
             self._prev, self._prev_at = (0.0, 0.0), t_stop
 
+    def _raise_priority(self, now: float) -> LoopPriority:
+        """SCHED_FIFO for this thread if the config asks (build() checked it can be had); if the
+        system refuses it now after all, the mission runs at normal priority and says so."""
+        priority = LoopPriority(self.p.realtime_priority)
+        try:
+            priority.__enter__()
+        except OSError as e:
+            self._event(now, f"loop.realtime_priority: SCHED_FIFO refused ({e.strerror}); running at normal priority")
+        self.scheduling = f"fifo:{priority.priority}" if priority.applied else "normal"
+        return priority
+
     def _event(self, now: float, what: str) -> None:
         self.events.append((now, what))
         if self.tel is not None:
@@ -241,6 +255,7 @@ class ControlLoop:
         t0 = clock.now()
         sched = TickSchedule(t0, period)
         quiet_lead = getattr(clock, "spin_s", 0.0) + QUIET_LEAD_S  # a clock that never spins: the margin
+        priority = self._raise_priority(t0)
         self.mission.start()
         next_progress = t0 + 0.25 * clock.speed
         try:
@@ -307,6 +322,7 @@ class ControlLoop:
                     self.quiet.release()
                 await self.source.close()
                 await self.sink.close()
+                priority.__exit__(None, None, None)
         if self.on_progress is not None:
             self.on_progress(self.progress(st.elapsed))
 
@@ -369,7 +385,7 @@ class ControlLoop:
             out["position_error_m"] = out["heading_error_deg"] = None
         out["min_clearance_m"] = self.min_clearance if math.isfinite(self.min_clearance) else None
         out["duration_s"] = self.stats.elapsed
-        out["loop"] = self.stats.summary()
+        out["loop"] = self.stats.summary() | {"scheduling": self.scheduling}
         pose = {"received": self.raw_count}
         if self.gate is not None:
             g = self.gate

@@ -33,6 +33,7 @@ from robotd.config.schema import ConfigError
 from robotd.control.world import Pose
 from robotd.runtime import assemble as runtime
 from robotd.runtime import requests
+from robotd.runtime.priority import LoopPriority
 from robotd.runtime.requests import RequestError
 from robotd.telemetry.bus import PREFIX, Bus, open_session
 from robotd.telemetry.recorder import Recorder
@@ -113,7 +114,10 @@ class Server:
         if self.shared.get("sim_robot") is not None:  # start from where the simulated robot is now
             r = self.shared["sim_robot"]
             cfg = replace(cfg, start=Pose(*r.pose()))
-        loop = runtime.build(cfg, self.speed, shared=self.shared)
+        try:
+            loop = runtime.build(cfg, self.speed, shared=self.shared)
+        except ConfigError as e:  # checked at start; the system may have changed its mind since
+            return self._refuse("start", "config", str(e))
         loop.quiet = self.quiet
         if self.bus is not None:
             runtime.attach_stage_telemetry(loop, cfg, self.bus.publish, self.missions + 1)
@@ -143,6 +147,9 @@ class Server:
     # --- lifetime ------------------------------------------------------------------
     async def serve(self, ready=None) -> int:  # noqa: ANN001
         self.aio = asyncio.get_running_loop()
+        problem = LoopPriority(self.cfg.loop.realtime_priority).problem()
+        if problem:  # at start, not at the first mission (same thread: asyncio runs both)
+            raise ConfigError("loop.realtime_priority", problem)
         s = self.cfg.telemetry
         session = open_session(s)
         self.bus = Bus(session, self.cfg.robot_id)
