@@ -147,6 +147,15 @@ MUTATIONS = [
              "self._tick_over.wait(timeout)", "self._tick_over.wait()",
              ("tests/test_recorder_quiet.py::test_a_loop_that_stops_ticking_with_the_window_closed_does_not_stop_the_log",),
              "a loop that stops ticking with the window closed stops the log"),
+    Mutation("loop-keeps-its-realtime-priority", "robotd/runtime/loop.py",
+             "                priority.__exit__(None, None, None)  # the final stop ran at it; closing need not",
+             "                pass",
+             ("tests/test_loop_priority.py::test_the_loop_thread_runs_fifo_for_the_mission_and_the_recorder_does_not",),
+             "the thread stays SCHED_FIFO after the mission (serve's idle time, the CLI's exit path)"),
+    Mutation("realtime-priority-not-checked-at-start", "robotd/runtime/assemble.py",
+             "    if problem:  # before any adapter opens", "    if False:  # before any adapter opens",
+             ("tests/test_loop_priority.py::test_a_refused_priority_is_one_line_naming_the_field_and_no_device_opens",),
+             "an unprivileged user who asked for real-time gets a normal-priority mission and no error"),
 ]
 
 

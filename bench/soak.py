@@ -7,7 +7,8 @@ spiked frames).
     python bench/soak.py [--minutes 60] [--fault-every 60] [--warmup 2] [--realtime-priority N] [--json]
 
 Reports the process RSS after warm-up and at the end (growth), every fault mission's outcome and
-whether its wheels were stopped, and the worst per-mission p99 lateness. Exit 1 if a target is
+whether its wheels were stopped, and the worst per-mission p99 lateness, with the CPU time a
+hypervisor took from the VM during each mission (`steal_ms`, from /proc/stat). Exit 1 if a target is
 missed: RSS growth ≤ 1 MB after warm-up, every fault stops the wheels (a serial fault ends the
 mission with the wheels stopped; a stream cut holds them and the mission goes on; spikes are
 rejected), p99 lateness per mission ≤ 1 ms.
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import sys
 import tempfile
 import time
@@ -38,6 +40,17 @@ def rss_mb() -> float:
     import resource
 
     return pages * resource.getpagesize() / 2**20
+
+
+def steal_ms() -> float | None:
+    """CPU time the hypervisor has taken from this VM's CPUs so far (/proc/stat's steal column,
+    all CPUs), or None where there is none to read: what no priority inside the VM can win back."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            fields = fh.readline().split()
+        return int(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 async def mission(cfg, fault: str | None, log_dir: Path) -> dict:
@@ -72,6 +85,11 @@ async def mission(cfg, fault: str | None, log_dir: Path) -> dict:
             "max_ms": s["loop"]["lateness_max_ms"], "ticks": s["loop"]["ticks"],
             "held": any("stale pose" in e for e in events), "rejected": s["pose"].get("rejected", 0),
             "signal_exit": code, "scheduling": s["loop"]["scheduling"]}
+
+
+def _median(xs: list) -> float | None:
+    xs = sorted(x for x in xs if x is not None)
+    return xs[len(xs) // 2] if xs else None
 
 
 def fault_ok(m: dict) -> bool:
@@ -112,7 +130,10 @@ def main() -> int:
             if time.monotonic() >= next_fault:
                 fault, k = FAULTS[k % len(FAULTS)], k + 1
                 next_fault += args.fault_every
+            st0 = steal_ms()
             m = asyncio.run(mission(cfg, fault, Path(tmp)))
+            st1 = steal_ms()
+            m["steal_ms"] = st1 - st0 if st0 is not None and st1 is not None else None
             if m["signal_exit"]:  # the daemon's handler turned SIGINT/SIGTERM into a stopped mission
                 print(f"soak: interrupted after {len(missions)} missions (wheels stopped)", file=sys.stderr)
                 return m["signal_exit"]
@@ -125,7 +146,8 @@ def main() -> int:
                 base = m["rss_mb"]
             # progress on stderr in both modes: stdout is the JSON's, and an hour is long
             print(f"{m['t_min']:6.2f} min  {m['fault'] or '-':7s} {m['reason']:8s} stopped={m['stopped']} "
-                  f"p99={m['p99_ms']:.3f} ms max={m['max_ms']:.2f} ms ticks={m['ticks']}  rss={m['rss_mb']:.1f} MB",
+                  f"p99={m['p99_ms']:.3f} ms max={m['max_ms']:.2f} ms ticks={m['ticks']}  rss={m['rss_mb']:.1f} MB"
+                  f"  steal={m['steal_ms']} ms",
                   file=sys.stderr)
     faulted = [m for m in missions if m["fault"]]
     out = {
@@ -140,8 +162,11 @@ def main() -> int:
         "unhandled": [m for m in faulted if not fault_ok(m)],
         # which missions missed the lateness target, and how short they were: a mission a fault
         # ends after 300 ticks has its p99 set by its 3rd-worst tick
-        "over_1ms": [{k: m[k] for k in ("t_min", "fault", "reason", "ticks", "p99_ms", "max_ms")}
+        "over_1ms": [{k: m[k] for k in ("t_min", "fault", "reason", "ticks", "p99_ms", "max_ms", "steal_ms")}
                      for m in missions if m["p99_ms"] > 1.0],
+        # the VM's CPUs taken by the host during the missions over the target and the others
+        "steal_ms_median": {"over_1ms": _median([m["steal_ms"] for m in missions if m["p99_ms"] > 1.0]),
+                            "the_rest": _median([m["steal_ms"] for m in missions if m["p99_ms"] <= 1.0])},
     }
     print(json.dumps(out, indent=None if args.json else 1))
     ok = (out["faults_handled"] == out["faults"] and (out["rss_growth_mb"] is None or out["rss_growth_mb"] <= 1.0)

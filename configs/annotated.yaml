@@ -98,6 +98,9 @@ loop:                 # `robotd run`
                            # (e.g. "held by a stale pose", "commands below the drive's resolution"); 0: off
   stall_progress_m: 0.002  # progress = the best distance to the goal improving by this much, …
   stall_progress_deg: 0.5  # … or the best heading error by this much, or the robot moving on 10 × stall_progress_m
+  realtime_priority: 0     # 1..99: during a mission the loop's thread runs SCHED_FIFO at this priority, so
+                           # other programs on the PC cannot delay a tick; needs root or CAP_SYS_NICE (refused
+                           # at start otherwise, naming this field). 0: normal scheduling (docs/hardware-path.md)
 
 monitors:             # `robotd run`: safety checks beyond stale pose and free space
   motion:             # does the robot do what it is told? Compares the motion seen in the poses with

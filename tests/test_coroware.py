@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from helpers import ANY_LOOPBACK
+from helpers import ANY_LOOPBACK, mission_time
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -47,10 +47,12 @@ def demo(fault=None, at=1.0, resume=False, baud=19200, cfg=None, reply_timeout=N
         def ready(fw, loop):
             fw.pending_faults = FaultMarker(fw)
 
-            async def arm():
-                await loop.clock.sleep_until(at)
-                fw.inject(fault)
             if fault:
+                moment = mission_time(loop, at)  # from the mission's start: a loaded start is slower
+
+                async def arm():
+                    await moment
+                    fw.inject(fault)
                 box["task"] = asyncio.ensure_future(arm())
 
         loop, fw, _ = await run_demo(cfg, baud, on_ready=ready)

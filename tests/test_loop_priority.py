@@ -8,6 +8,7 @@ import asyncio
 import json
 import os
 import shutil
+import threading
 from dataclasses import replace
 
 import pytest
@@ -32,6 +33,7 @@ def _may_raise_priority() -> bool:
 @pytest.mark.skipif(not FIFO_OK or not _may_raise_priority(), reason="this user may not use SCHED_FIFO")
 def test_the_loop_thread_runs_fifo_for_the_mission_and_the_recorder_does_not(tmp_path):
     seen: list[tuple[int, int, int]] = []  # (policy, priority, recorder's policy) as the kernel says
+    fifo_threads: set[int] = set()  # every thread of the process the kernel runs FIFO, mid-mission
     cfg = config.load(ROOT / "configs/sim.yaml")
     cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=200.0, realtime_priority=10))
     before = os.sched_getscheduler(0)
@@ -41,6 +43,12 @@ def test_the_loop_thread_runs_fifo_for_the_mission_and_the_recorder_does_not(tmp
             rec = loop_box[0].telemetry_parts[2]
             seen.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority,
                          os.sched_getscheduler(rec._thread.native_id)))
+            for tid in os.listdir("/proc/self/task"):  # Zenoh's and the SDK's threads too
+                try:
+                    if os.sched_getscheduler(int(tid)) == os.SCHED_FIFO:
+                        fifo_threads.add(int(tid))
+                except ProcessLookupError:
+                    pass
 
         loop_box: list = []
         return await run_demo(cfg, 19200, log_dir=tmp_path, on_progress=on_progress,
@@ -51,6 +59,7 @@ def test_the_loop_thread_runs_fifo_for_the_mission_and_the_recorder_does_not(tmp
     in_mission = seen[:-1]  # the last call comes after the mission, from run()'s end
     assert len(in_mission) >= 4
     assert all(s == (os.SCHED_FIFO, 10, os.SCHED_OTHER) for s in in_mission), set(in_mission)
+    assert fifo_threads == {threading.get_native_id()}  # the loop's thread, and nothing it started
     assert os.sched_getscheduler(0) == before  # given back when the mission ended
     assert loop.summary()["loop"]["scheduling"] == "fifo:10"
 

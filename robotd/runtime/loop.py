@@ -318,11 +318,11 @@ class ControlLoop:
                 # give the mission's objects back to the collector: frozen ones are never freed,
                 # and a daemon serving missions for days would keep every mission's garbage
                 gc.unfreeze()
+                priority.__exit__(None, None, None)  # the final stop ran at it; closing need not
                 if self.quiet is not None:
                     self.quiet.release()
                 await self.source.close()
                 await self.sink.close()
-                priority.__exit__(None, None, None)
         if self.on_progress is not None:
             self.on_progress(self.progress(st.elapsed))
 
