@@ -60,7 +60,11 @@ async def run_demo(cfg: Config, baud: int | None = None, faults: Faults | None =
     fw = MockFirmware(robot, kin, baud)
     await fw.start()
     cfg = replace(cfg, drive={**cfg.drive, "port": fw.path})
-    loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
+    try:
+        loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
+    except BaseException:  # a config the loop refuses (loop.realtime_priority): no pty left open
+        fw.close()
+        raise
     loop.robot, loop.plant, loop.mocap = robot, plant, mocap
     if log_dir is not None:
         tel = replace(cfg.telemetry, log_dir=str(log_dir))

@@ -19,16 +19,11 @@ import statistics
 import subprocess
 import sys
 import tempfile
-from dataclasses import replace
 from pathlib import Path
 
-from soak import steal_ms  # bench/ is on the path when this runs as a script
+from soak import hardware_path_config, steal_ms  # bench/ is on the path when this runs as a script
 
-from robotd import config
-from robotd.runtime.priority import LoopPriority
 from robotd_adapters.demo import run_demo
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> int:
@@ -38,12 +33,9 @@ def main() -> int:
     ap.add_argument("--load", type=int, default=0, help="busy-looping processes running meanwhile")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    problem = LoopPriority(args.realtime_priority).problem()
-    if problem:
-        print(f"bench_lateness: --realtime-priority: {problem}", file=sys.stderr)
+    cfg = hardware_path_config(args.realtime_priority, "bench_lateness")
+    if cfg is None:
         return 2
-    cfg = config.load(ROOT / "configs" / "sim.yaml")
-    cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=200.0, realtime_priority=args.realtime_priority))
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.load)]
     late: list[float] = []
     p99s: list[float] = []
@@ -56,8 +48,10 @@ def main() -> int:
                 if code is not None:
                     return code
                 lat = loop.stats.lateness
-                # every tick's value while a mission fits the raw window (4096 ticks; these are ~1400)
-                vals = lat.since(0)
+                vals = lat.since(0)  # every tick's value while a mission fits the raw window (4096)
+                if len(vals) < len(lat):
+                    print(f"bench_lateness: mission {i + 1} had {len(lat)} ticks; counted the last {len(vals)}",
+                          file=sys.stderr)
                 late += [v for v in vals if v > 0.0005]
                 ticks += len(vals)
                 p99s.append(lat.quantile(0.99) * 1e3)

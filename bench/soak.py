@@ -42,6 +42,22 @@ def rss_mb() -> float:
     return pages * resource.getpagesize() / 2**20
 
 
+def hardware_path_config(realtime_priority: int, who: str):  # noqa: ANN201 — a Config, or None
+    """configs/sim.yaml at 200 Hz with the loop at ``realtime_priority``; None (said on stderr)
+    when the priority is out of range or this user may not have it."""
+    from robotd.runtime.priority import LoopPriority
+
+    if not 0 <= realtime_priority <= 99:
+        print(f"{who}: --realtime-priority: expected 0..99, got {realtime_priority}", file=sys.stderr)
+        return None
+    problem = LoopPriority(realtime_priority).problem()
+    if problem:
+        print(f"{who}: --realtime-priority: {problem}", file=sys.stderr)
+        return None
+    cfg = config.load(ROOT / "configs" / "sim.yaml")
+    return replace(cfg, loop=replace(cfg.loop, rate_hz=200.0, realtime_priority=realtime_priority))
+
+
 def steal_ms() -> float | None:
     """CPU time the hypervisor has taken from this VM's CPUs so far (/proc/stat's steal column,
     all CPUs), or None where there is none to read: what no priority inside the VM can win back."""
@@ -112,13 +128,8 @@ def main() -> int:
                     help="run the loop's thread SCHED_FIFO at this priority (loop.realtime_priority; 0: normal)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    cfg = config.load(ROOT / "configs" / "sim.yaml")
-    cfg = replace(cfg, loop=replace(cfg.loop, rate_hz=200.0, realtime_priority=args.realtime_priority))
-    from robotd.runtime.priority import LoopPriority
-
-    problem = LoopPriority(args.realtime_priority).problem()
-    if problem:
-        print(f"soak: --realtime-priority: {problem}", file=sys.stderr)
+    cfg = hardware_path_config(args.realtime_priority, "soak")
+    if cfg is None:
         return 2
     t0 = time.monotonic()
     next_fault, k = t0 + args.fault_every, 0
@@ -147,7 +158,7 @@ def main() -> int:
             # progress on stderr in both modes: stdout is the JSON's, and an hour is long
             print(f"{m['t_min']:6.2f} min  {m['fault'] or '-':7s} {m['reason']:8s} stopped={m['stopped']} "
                   f"p99={m['p99_ms']:.3f} ms max={m['max_ms']:.2f} ms ticks={m['ticks']}  rss={m['rss_mb']:.1f} MB"
-                  f"  steal={m['steal_ms']} ms",
+                  f"  steal={'?' if m['steal_ms'] is None else round(m['steal_ms'])} ms",
                   file=sys.stderr)
     faulted = [m for m in missions if m["fault"]]
     out = {

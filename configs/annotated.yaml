@@ -99,7 +99,7 @@ loop:                 # `robotd run`
   stall_progress_m: 0.002  # progress = the best distance to the goal improving by this much, …
   stall_progress_deg: 0.5  # … or the best heading error by this much, or the robot moving on 10 × stall_progress_m
   realtime_priority: 0     # 1..99: during a mission the loop's thread runs SCHED_FIFO at this priority, so
-                           # other programs on the PC cannot delay a tick; needs root or CAP_SYS_NICE (refused
+                           # other programs on the PC cannot delay a tick; needs root, CAP_SYS_NICE or an rtprio limit (refused
                            # at start otherwise, naming this field). 0: normal scheduling (docs/hardware-path.md)
 
 monitors:             # `robotd run`: safety checks beyond stale pose and free space

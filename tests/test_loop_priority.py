@@ -8,6 +8,8 @@ import asyncio
 import json
 import os
 import shutil
+import subprocess
+import sys
 import threading
 from dataclasses import replace
 
@@ -58,7 +60,7 @@ def test_the_loop_thread_runs_fifo_for_the_mission_and_the_recorder_does_not(tmp
     assert code is None and loop.mission.reason == "arrived"
     in_mission = seen[:-1]  # the last call comes after the mission, from run()'s end
     assert len(in_mission) >= 4
-    assert all(s == (os.SCHED_FIFO, 10, os.SCHED_OTHER) for s in in_mission), set(in_mission)
+    assert all(s == (os.SCHED_FIFO, 10, before) for s in in_mission), set(in_mission)
     assert fifo_threads == {threading.get_native_id()}  # the loop's thread, and nothing it started
     assert os.sched_getscheduler(0) == before  # given back when the mission ended
     assert loop.summary()["loop"]["scheduling"] == "fifo:10"
@@ -74,19 +76,24 @@ def test_the_default_changes_nothing(tmp_path):
 
 
 def _unprivileged() -> list[str] | None:
-    """A command prefix under which SCHED_FIFO is refused by the kernel, or None."""
-    if os.geteuid() == 0:
-        setpriv = shutil.which("setpriv")
-        # root without CAP_SYS_NICE, as a lab PC's normal user is
-        return [setpriv, "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice"] if setpriv else None
-    return None if _may_raise_priority() else []
+    """A command prefix under which the kernel refuses SCHED_FIFO (tried), or None."""
+    if not FIFO_OK:
+        return None
+    if os.geteuid() != 0:
+        return None if _may_raise_priority() else []
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        return None
+    # root without CAP_SYS_NICE, as a lab PC's normal user is
+    prefix = [setpriv, "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice"]
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
+    r = subprocess.run([*prefix, sys.executable, "-c", probe], capture_output=True, timeout=60)
+    return prefix if r.returncode != 0 and b"PermissionError" in r.stderr else None
 
 
 @pytest.mark.skipif(not FIFO_OK or _unprivileged() is None, reason="cannot run without the right to SCHED_FIFO")
 @pytest.mark.parametrize("command", ["demo", "run", "serve"])
 def test_a_refused_priority_is_one_line_naming_the_field_and_no_device_opens(tmp_path, command):
-    import subprocess
-
     cfg = tmp_path / "rt.yaml"
     cfg.write_text((ROOT / "configs/lab-s3.yaml").read_text() + "\nloop: {realtime_priority: 10}\n")
     prefix = _unprivileged()
@@ -106,6 +113,7 @@ def test_a_refused_priority_is_one_line_naming_the_field_and_no_device_opens(tmp
     assert out["exit_code"] == 2 and "loop.realtime_priority" in json.dumps(out)
 
 
+@pytest.mark.skipif(not FIFO_OK, reason="no SCHED_FIFO here")
 def test_a_priority_the_system_takes_back_runs_the_mission_at_normal_priority_and_says_so(monkeypatch):
     # build() found it allowed; by the mission's start it is not (the OS stands in: the call fails)
     cfg = config.load(ROOT / "configs/sim.yaml")

@@ -255,10 +255,11 @@ class ControlLoop:
         t0 = clock.now()
         sched = TickSchedule(t0, period)
         quiet_lead = getattr(clock, "spin_s", 0.0) + QUIET_LEAD_S  # a clock that never spins: the margin
-        priority = self._raise_priority(t0)
-        self.mission.start()
         next_progress = t0 + 0.25 * clock.speed
+        priority = LoopPriority(0)  # the finally below gives back whatever this becomes
         try:
+            priority = self._raise_priority(t0)
+            self.mission.start()
             while not self.mission.done:
                 deadline = sched.deadline
                 if self.quiet is not None:

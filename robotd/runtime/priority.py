@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import os
 
-_FIX = ("run robotd as root, or let this user raise it (a `rtprio` line in /etc/security/limits.conf, or "
-        "`setcap cap_sys_nice+ep` on the python binary), or set loop.realtime_priority: 0")
+_FIX = ("run robotd as root, or give its user a real-time limit (/etc/security/limits.conf: "
+        "`<user> - rtprio 20`, then log in again), or set loop.realtime_priority: 0")
 
 
 def supported() -> bool:
