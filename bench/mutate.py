@@ -239,9 +239,10 @@ def main() -> int:
                 rc, last = run_tests(scratch, env, m.tests, a.timeout)
             finally:
                 path.write_text(original, encoding="utf-8")
-            verdict = "caught" if rc != 0 else "SURVIVED"
+            untested = rc == 0 and "skipped" in last and "passed" not in last  # e.g. needs root here
+            verdict = "caught" if rc != 0 else "SKIPPED" if untested else "SURVIVED"
             if rc == 0:
-                survived.append(m.name)
+                survived.append(m.name + (" (its tests were skipped here)" if untested else ""))
             print(f"{verdict:8s} {m.name:40s} {time.monotonic() - t0:5.1f}s  {last}", flush=True)
     print(f"{len(chosen) - len(survived)} of {len(chosen)} mutations caught"
           + (f"; survived: {', '.join(survived)}" if survived else ""))
