@@ -23,7 +23,6 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from robotd import config
@@ -43,19 +42,22 @@ def rss_mb() -> float:
 
 
 def hardware_path_config(realtime_priority: int, who: str):  # noqa: ANN201 — a Config, or None
-    """configs/sim.yaml at 200 Hz with the loop at ``realtime_priority``; None (said on stderr)
-    when the priority is out of range or this user may not have it."""
+    """configs/sim.yaml at 200 Hz with the loop at ``realtime_priority``, through the config's own
+    checks (its range); None (said on stderr) when it is refused or this user may not have it."""
     from robotd.runtime.priority import LoopPriority
 
-    if not 0 <= realtime_priority <= 99:
-        print(f"{who}: --realtime-priority: expected 0..99, got {realtime_priority}", file=sys.stderr)
+    data = config.load_data(ROOT / "configs" / "sim.yaml")
+    data.setdefault("loop", {}).update(rate_hz=200.0, realtime_priority=realtime_priority)
+    try:
+        cfg = config.parse(data, "configs/sim.yaml with --realtime-priority")
+    except config.ConfigError as e:
+        print(f"{who}: {e}", file=sys.stderr)
         return None
     problem = LoopPriority(realtime_priority).problem()
     if problem:
         print(f"{who}: --realtime-priority: {problem}", file=sys.stderr)
         return None
-    cfg = config.load(ROOT / "configs" / "sim.yaml")
-    return replace(cfg, loop=replace(cfg.loop, rate_hz=200.0, realtime_priority=realtime_priority))
+    return cfg
 
 
 def steal_ms() -> float | None:
