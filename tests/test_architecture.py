@@ -21,7 +21,7 @@ ALLOWED = {
     "plant": {"control", "runtime"},
     "config": {"control", "runtime", "telemetry"},
     "runtime": {"control", "config", "telemetry"},
-    "telemetry": {"control", "runtime", "config"},
+    "telemetry": {"control", "config"},
     "offline": {"control", "config", "runtime", "telemetry", "plant"},
     "adapters": {"config", "runtime", "telemetry", "plant"},
     "daemon": {"control", "config", "runtime", "telemetry", "plant", "adapters"},
@@ -77,6 +77,51 @@ def test_imports_follow_the_parts(path: Path) -> None:
         elif other == "config" and part in SCHEMA_ONLY and mod != SCHEMA:
             bad.append(f"line {line}: {mod} ({part} may import config only as {SCHEMA})")
     assert not bad, "\n".join(bad)
+
+
+def _part_graph(edges: dict[str, set[str]]) -> dict[str, set[str]]:
+    """The part graph without the arrows into config's leaf reader (it imports nothing back)."""
+    return {a: {b for b in bs if not (b == "config" and a in SCHEMA_ONLY)} for a, bs in edges.items()}
+
+
+def _cycle(edges: dict[str, set[str]]) -> list[str] | None:
+    """A cycle in a directed graph (as a path a → … → a), or None."""
+    state: dict[str, int] = {}  # 1 = on the current path, 2 = done
+
+    def visit(node: str, path: list[str]) -> list[str] | None:
+        state[node] = 1
+        for nxt in sorted(edges.get(node, ())):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt] if nxt in path else path + [nxt]
+            if nxt not in state and (found := visit(nxt, path + [nxt])):
+                return found
+        state[node] = 2
+        return None
+
+    for start in sorted(edges):
+        if start not in state and (found := visit(start, [start])):
+            return found
+    return None
+
+
+def test_the_parts_import_one_way() -> None:
+    """No two parts import each other, directly or round a loop (runtime → telemetry, never back:
+    the pose sample lives in telemetry.samples). Checked on ALLOWED and on the imports found."""
+    assert _cycle(_part_graph(ALLOWED)) is None, _cycle(_part_graph(ALLOWED))
+    found: dict[str, set[str]] = {}
+    for path in source_files():
+        part = part_of_file(path)
+        for _, mod in imported_modules(path):
+            other = part_of_module(mod)
+            if other is not None and other != part and not (other == "config" and mod == SCHEMA):
+                found.setdefault(part, set()).add(other)
+    assert _cycle(found) is None, " → ".join(_cycle(found) or [])
+
+
+def test_cycle_finder_sees_a_cycle() -> None:
+    """The cycle check can fail: the old runtime ↔ telemetry arrows are reported."""
+    assert _cycle({"runtime": {"telemetry"}, "telemetry": {"runtime"}}) == ["runtime", "telemetry", "runtime"]
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
 
 
 def test_control_imports_no_other_part_even_lazily() -> None:

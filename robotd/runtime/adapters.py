@@ -22,12 +22,16 @@ from typing import Any, Protocol, runtime_checkable
 from robotd.config.schema import ConfigError, Node
 from robotd.control.world import Pose
 from robotd.runtime.clock import Clock
+from robotd.telemetry.samples import PoseSample  # re-exported: adapter authors import it from here
 
 __all__ = ["POSE_SOURCES", "DRIVE_SINKS", "PoseSample", "PoseSource", "DriveSink", "AdapterContext",
            "DeviceError", "installed", "create"]
 
 POSE_SOURCES = "robotd.pose_sources"
 DRIVE_SINKS = "robotd.drive_sinks"
+# PoseSample is defined in robotd.telemetry.samples, below the runtime, so that runtime → telemetry
+# is the only arrow between the two folders (the loop imports the publisher; the publisher needs
+# only the sample).
 
 
 class DeviceError(Exception):
@@ -42,24 +46,6 @@ class DeviceError(Exception):
     def __init__(self, field: str, message: str, fix: str = "", usage: bool = True):
         super().__init__(f"{field}: {message}" + (f"; {fix}" if fix else ""))
         self.field, self.message, self.fix, self.usage = field, message, fix, usage
-
-
-@dataclass(frozen=True, slots=True)
-class PoseSample:
-    """A pose measurement. ``t`` is when it was measured, on the daemon's clock.
-
-    ``frame_t`` is the mocap's own time of the frame (s, any epoch: NatNet's and QTM's frame
-    timestamps, Vicon's frame number / rate), or None for a source that only knows when a pose
-    arrived. The outlier gate judges "could the robot have moved there" against the time between
-    frames when both poses have one, so a burst of frames delayed in the network or by a stalled
-    event loop is judged by when it was measured, not by when it arrived.
-    """
-
-    t: float
-    x: float
-    y: float
-    theta: float
-    frame_t: float | None = None
 
 
 @runtime_checkable

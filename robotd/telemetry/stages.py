@@ -14,8 +14,8 @@ from collections.abc import Callable
 from robotd.control.angles import wrap
 from robotd.control.controller import Command
 from robotd.control.world import Pose, World
-from robotd.runtime.adapters import PoseSample
 from robotd.telemetry import messages
+from robotd.telemetry.samples import PoseSample
 
 Emit = Callable[[str, dict, float], None]
 
