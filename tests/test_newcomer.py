@@ -543,36 +543,75 @@ def test_the_readme_test_command_is_the_one_ci_runs():
 
 
 def test_every_readme_command_runs_as_written_from_a_fresh_folder(tmp_path):
-    """Each line of each README command block, in order, in a fresh folder, through bash. Skipped,
-    each for a reason: `pip install …` (this venv is the installed one: .ci/run did exactly that),
-    `python3 -m pytest -q` (this suite itself), and `robotd run` when another process holds the
-    daemon's default Zenoh port 7447 on this machine (a shared host; the line needs it free)."""
+    """Each `&&`-part of each README command block, in order, through bash, in a fresh folder (in the
+    clone for `pip`/`ruff`, as the README says). Nothing is skipped:
+
+    - `pip install …` runs as written plus `--dry-run`: pip reads the README's requirement, builds
+      the project's metadata and resolves every dependency against this venv (which `.ci/run`
+      installed with exactly that line) — it must find them all and would install robotd;
+    - `python3 -m pytest -q` is this suite: test_the_readme_test_command_is_the_one_ci_runs checks the
+      README's line is `.ci/run`'s command verbatim, so CI running this test ran it;
+    - `robotd run` does not need port 7447: with telemetry.listen left at its default it moves to
+      the next free port and says so. The test holds 7447 itself (when free) so that path runs."""
+    import os
     import socket
     import subprocess
-
-    with socket.socket() as s:
-        port_free = s.connect_ex(("127.0.0.1", 7447)) != 0
-    import os
     import sys
 
-    # the README's `robotd` is the one installed with this interpreter
+    # the README's `robotd`, `pip` and `python3` are the ones installed with this interpreter
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     ran = []
     for block in readme_blocks():
         for line in block:
             for part in (p.strip() for p in line.split("&&")):
-                if part.startswith("pip install") or part == "python3 -m pytest -q":
+                if part == "python3 -m pytest -q":
+                    test_the_readme_test_command_is_the_one_ci_runs()
+                    ran.append(part)
                     continue
-                if part.startswith("robotd run") and not port_free:
-                    continue
-                cwd = ROOT if part == "ruff check ." else tmp_path
-                r = subprocess.run(["bash", "-c", part], cwd=cwd, capture_output=True, text=True, timeout=600,
-                                   env=env)
+                held = None
+                if part.startswith("robotd run"):
+                    held = socket.socket()
+                    try:
+                        held.bind(("127.0.0.1", 7447))
+                        held.listen()
+                    except OSError:  # taken already (a shared host): the run must move all the same
+                        held.close()
+                        held = None
+                cmd = part + " --dry-run" if part.startswith("pip install") else part
+                cwd = ROOT if part.startswith(("pip ", "ruff ")) else tmp_path
+                try:
+                    r = subprocess.run(["bash", "-c", cmd], cwd=cwd, capture_output=True, text=True, timeout=600,
+                                       env=env)
+                finally:
+                    if held is not None:
+                        held.close()
                 assert r.returncode == 0, (part, r.stdout[-2000:], r.stderr[-2000:])
                 assert "Traceback" not in r.stderr, (part, r.stderr)
+                if part.startswith("pip install"):
+                    assert "Would install robotd-" in r.stdout and "ERROR" not in r.stderr, (part, r.stdout[-500:])
+                if held is not None:
+                    assert "7447 is taken" in r.stderr and "listens on tcp/127.0.0.1:74" in r.stderr, r.stderr
                 ran.append(part)
     assert "robotd demo" in ran and "robotd check lab-s3" in ran, ran
+    assert sum(p.startswith("pip install") for p in ran) == 2 and any(p.startswith("robotd run") for p in ran), ran
     assert list(tmp_path.glob("logs/corobot-*.mcap")) and (tmp_path / "lab-s3.pdf").read_bytes()[:4] == b"%PDF"
+
+
+def test_a_run_with_an_explicit_listen_that_is_taken_is_refused_not_moved(tmp_path):
+    """Only a port robotd chose moves: a taken telemetry.listen the config names is exit 2 naming it."""
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        cfg = scenario_without_adapters(tmp_path)
+        d = yaml.safe_load(cfg.read_text())
+        d["telemetry"]["listen"] = [f"tcp/127.0.0.1:{port}"]
+        cfg.write_text(yaml.safe_dump(d))
+        r = robotd("run", str(cfg), "--sim", "--speed", "10", "-q", cwd=tmp_path, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "robotd: error: telemetry.listen:" in r.stderr and "is taken" not in r.stderr, r.stderr
 
 
 from hypothesis import given, settings  # noqa: E402

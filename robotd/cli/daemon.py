@@ -154,6 +154,8 @@ def run(
 
     The wheels are stopped — and the stop confirmed — on arrival, timeout, stale pose,
     pose outside free space, any adapter or controller fault, SIGINT and SIGTERM.
+    With telemetry.listen left at its default and 127.0.0.1:7447 taken (a `robotd serve` or
+    zenohd on this machine), the run listens on the next free port of 7448–7457 and says which.
     Exit 0 arrived, 1 not arrived, 2 bad config or usage, 130/143 after SIGINT/SIGTERM.
     """
     from robotd.control.world import Pose
@@ -198,10 +200,16 @@ def run(
             else:
                 typer.echo(f"robotd: {what}", err=True)
 
+    def say_listen(line: str) -> None:  # the default Zenoh port was taken: which one this run uses
+        if log.lines:
+            log("warning", line, "listen")
+        else:
+            typer.echo(f"robotd: warning: {line}", err=True)
+
     try:
         summary, code = runtime.run_mission(cfg, speed, progress, service if service.enabled else None,
                                             (lambda line: log("info", line, "foxglove")) if log.json else None,
-                                            on_built=say_simulated)
+                                            on_built=say_simulated, on_listen_fallback=say_listen)
     except ConfigError as e:
         raise fail(str(e)) from None
     finally:

@@ -21,7 +21,7 @@ from robotd.runtime.monitors import default_monitors
 from robotd.runtime.outliers import OutlierGate
 from robotd.runtime.priority import LoopPriority
 from robotd.runtime.systemd import Service
-from robotd.telemetry.bus import PREFIX, Bus, BusError, open_session
+from robotd.telemetry.bus import DEFAULT_ENDPOINT, PREFIX, Bus, BusError, open_session
 from robotd.telemetry.recorder import Recorder
 from robotd.telemetry.stages import StageTelemetry
 
@@ -99,6 +99,46 @@ def attach_telemetry(loop: ControlLoop, cfg: Config, say: Callable[[str], None] 
         raise
     attach_stage_telemetry(loop, cfg, with_ros2(loop, ros, bus.publish), 1)
     loop.telemetry_parts = (session, bus, rec, fox)
+
+
+# `robotd run` with telemetry.listen left at its default, when 7447 is taken (a `robotd serve` or
+# zenohd on this machine): the next free port of these, said in one line. One mission needs a port a
+# viewer can find, not the well-known one, which `serve` keeps (the mission CLI looks for it there).
+RUN_FALLBACK_PORTS = range(7448, 7458)
+
+
+def listen_left_default(cfg: Config) -> bool:
+    """Whether the config leaves telemetry.listen to robotd (so the port is robotd's to choose)."""
+    tel = cfg.raw.get("telemetry") if isinstance(cfg.raw, dict) else None
+    return cfg.telemetry.listen == (DEFAULT_ENDPOINT,) and not (isinstance(tel, dict) and "listen" in tel)
+
+
+def attach_run_telemetry(loop: ControlLoop, cfg: Config, say: Callable[[str], None] | None = None,
+                         notice: Callable[[str], None] | None = None) -> None:
+    """:func:`attach_telemetry`, falling back to the next free port of :data:`RUN_FALLBACK_PORTS` (and
+    ``notice``-ing which) when the default endpoint is taken and the config did not choose one."""
+    from dataclasses import replace
+
+    try:
+        attach_telemetry(loop, cfg, say)
+        return
+    except ConfigError as e:
+        if e.path != "telemetry.listen" or not listen_left_default(cfg):
+            raise
+        first = e
+    for port in RUN_FALLBACK_PORTS:
+        ep = f"tcp/127.0.0.1:{port}"
+        try:
+            attach_telemetry(loop, replace(cfg, telemetry=replace(cfg.telemetry, listen=(ep,))), say)
+        except ConfigError as e:
+            if e.path != "telemetry.listen":
+                raise
+            continue
+        if notice is not None:
+            notice(f"telemetry.listen: {DEFAULT_ENDPOINT} is taken (another robotd or zenohd?), so this run "
+                   f"listens on {ep}; set telemetry.listen to choose")
+        return
+    raise first
 
 
 def ros2_stages(loop: ControlLoop, cfg: Config):  # noqa: ANN201 — a Ros2Stages
@@ -229,14 +269,23 @@ async def run_loop(loop: ControlLoop, service: Service | None = None) -> int | N
 def run_mission(cfg: Config, speed: float = 1.0,
                 on_progress: Callable[[Progress], None] | None = None,
                 service: Service | None = None, say: Callable[[str], None] | None = None,
-                on_built: Callable[[ControlLoop], None] | None = None) -> tuple[dict, int]:
+                on_built: Callable[[ControlLoop], None] | None = None,
+                on_listen_fallback: Callable[[str], None] | None = None) -> tuple[dict, int]:
     """Run one mission; returns (summary, exit code: 0 arrived, 1 not, 130/143 on a signal).
     ``on_built`` sees the loop once the config was accepted, before any adapter opens (the CLI says
-    there whether the adapters are simulated)."""
+    there whether the adapters are simulated). ``on_listen_fallback``, when given, lets a default
+    telemetry.listen that is taken move to the next free port (:func:`attach_run_telemetry`) and
+    hears which."""
     loop = build(cfg, speed, on_progress)
-    attach_telemetry(loop, cfg, say)
+    moved: list[str] = []
+    if on_listen_fallback is not None:
+        attach_run_telemetry(loop, cfg, say, moved.append)
+    else:
+        attach_telemetry(loop, cfg, say)
     if on_built is not None:
         on_built(loop)
+    for line in moved:  # after on_built, so a simulated run still says so first
+        on_listen_fallback(line)
     try:
         sig_code = asyncio.run(run_loop(loop, service))
     finally:
