@@ -97,7 +97,7 @@ def test_a_refused_priority_is_one_line_naming_the_field_and_no_device_opens(tmp
     cfg = tmp_path / "rt.yaml"
     cfg.write_text((ROOT / "configs/lab-s3.yaml").read_text() + "\nloop: {realtime_priority: 10}\n")
     prefix = _unprivileged()
-    sim = ["--sim"] if command == "run" else []  # lab-s3 has no pose_source / drive: run simulates only if asked
+    sim = ["--sim"] if command in ("run", "serve") else []  # lab-s3 has no pose_source / drive: simulated only if asked
     r = subprocess.run([*prefix, *CLI, command, str(cfg), *sim], capture_output=True, text=True, timeout=120,
                        cwd=tmp_path)
     assert r.returncode == 2, r.stderr

@@ -81,6 +81,94 @@ def test_calibrate_on_a_simulated_pose_source_says_so_before_asking_anything(tmp
     assert "put the robot" not in first
 
 
+def test_serve_on_a_scenario_without_adapters_needs_sim_as_run_does(tmp_path):
+    cfg = scenario_without_adapters(tmp_path)
+    r = robotd("serve", str(cfg), cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robotd: error: pose_source: not in "), lines
+    assert "its missions would drive a simulated robot" in lines[0] and "--sim" in lines[0], lines
+    j = robotd("serve", str(cfg), "--log-format", "json", cwd=tmp_path, timeout=60)
+    objs = [json.loads(ln) for ln in j.stderr.strip().splitlines()]
+    assert j.returncode == 2 and len(objs) == 1, j.stderr  # one JSON object, nothing else
+    assert objs[0]["level"] == "error" and objs[0]["field"] == "pose_source" and objs[0]["exit_code"] == 2
+    assert not list(tmp_path.glob("**/*.mcap"))  # refused before the bus or the recorder started
+
+
+def test_serve_with_sim_serves_and_says_its_missions_are_simulated(tmp_path):
+    from zenoh_lab import Proc
+
+    cfg = scenario_without_adapters(tmp_path)
+    d = Proc("serve", str(cfg), "--sim", "--log-format", "json", cwd=tmp_path)
+    try:
+        assert json.loads(d.wait_line("serving"))["event"].startswith("serving robotd/sim1/mission/")
+        line = json.loads(d.wait_line("simulated adapters"))  # before any mission
+        assert line["event"] == "simulated adapters: pose_source (sim), drive (mock) — no hardware is driven", line
+    finally:
+        code = d.stop()
+    assert code == 143, "".join(d.err)  # SIGTERM, as documented
+
+
+def test_service_refuses_a_config_whose_serve_would_need_sim(tmp_path):
+    """The unit runs `robotd serve CONFIG` without --sim: for a scenario it would never start."""
+    r = robotd("service", "show", "lab-s3", cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.startswith("robotd: error: pose_source: not in lab-s3") and "--sim" in r.stderr, r.stderr
+
+
+# a third-party adapter package (not robotd's, found only through its entry points): one source
+# that says it is simulated, as a lab's own simulator would
+THIRD_PARTY_SOURCE = """
+from robotd.runtime.adapters import PoseSample
+
+class LabSimSource:
+    simulated = True  # a stand-in for the mocap: robotd must say so
+
+    def __init__(self, clock):
+        self.clock = clock
+
+    async def open(self):
+        pass
+
+    async def poses(self):
+        while True:
+            yield PoseSample(self.clock.now(), 0.5, 0.5, 0.0)
+            await self.clock.sleep(0.01)
+
+    async def close(self):
+        pass
+
+def create(options, ctx):
+    return LabSimSource(ctx.clock)
+"""
+
+
+def third_party_package(tmp_path) -> dict:  # noqa: ANN001
+    """The environment of a subprocess that sees a third-party adapter distribution on PYTHONPATH."""
+    import os
+
+    site = tmp_path / "site"
+    dist = site / "lab_sim_adapters-0.1.dist-info"
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: lab-sim-adapters\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[robotd.pose_sources]\nlab_sim = lab_sim_adapters:create\n")
+    (site / "lab_sim_adapters.py").write_text(THIRD_PARTY_SOURCE)
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+
+
+def test_calibrate_recognises_a_third_party_simulated_adapter(tmp_path):
+    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    d["pose_source"] = {"type": "lab_sim"}
+    d["drive"] = {"type": "coroware_serial", "port": str(tmp_path / "no-such-tty")}  # real: not named simulated
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(d))
+    r = robotd("calibrate", str(p), "--mocap", "0.5,0.5", "--mocap", "-0.5,0.5", input="", cwd=tmp_path,
+               env=third_party_package(tmp_path), timeout=120)
+    first = r.stderr.splitlines()[0]
+    assert first.startswith("robotd: simulated calibration: pose_source (lab_sim) —"), r.stderr
+    assert "drive" not in first.split("—")[0]  # the real drive is not called simulated
+
+
 # --- Foxglove: the current and the legacy subprotocol ------------------------------------------------
 
 

@@ -182,16 +182,19 @@ def figure_out(path: Path, option: str = "--out") -> Path:
     return path
 
 
-# The built-in adapters that simulate what they stand for (each also says so itself: `.simulated`);
-# known by name so a command can say it *before* opening anything or asking the user to act.
-SIMULATED_TYPES = {"pose_source": ("sim", "replay"), "drive": ("mock",)}
 SIMULATED_TAG = "  [simulated]"
 
 
 def simulated_sections(cfg) -> list[str]:  # noqa: ANN001 — Config
-    """``pose_source`` / ``drive`` when the config's adapter there is a built-in simulation."""
-    return [f"{name} ({getattr(cfg, name).get('type')})" for name, types in SIMULATED_TYPES.items()
-            if getattr(cfg, name).get("type") in types]
+    """``pose_source (sim)`` / ``drive (mock)`` for each adapter of the config that says it is
+    simulated (robotd.runtime.adapters.is_simulated: the adapter decides, built-in or not); asked
+    before anything opens. A factory that refuses its options is one `robotd: error:` line, exit 2."""
+    from robotd.daemon.assemble import simulated_sections as ask
+
+    try:
+        return ask(cfg)
+    except ConfigError as e:
+        raise fail(str(e)) from None
 
 
 

@@ -56,8 +56,13 @@ def serve(
     speed: Annotated[float, typer.Option(help="Clock speed for missions (simulated adapters only).")] = 1.0,
     foxglove: FoxgloveOpt = None,
     log_format: LogFormatOpt = "auto",
+    sim: Annotated[bool, typer.Option("--sim", help="Serve on purpose with the simulated pose source and drive "
+                                                    "that a config without pose_source / drive gets.")] = False,
 ) -> None:
     """Wait for missions over Zenoh (queryables robotd/<id>/mission/start|abort|status).
+
+    As with `robotd run`, a config without a pose_source or drive section would drive a
+    simulated robot: that needs --sim (refused otherwise, exit 2, before anything is opened).
 
     Publishes a 1 Hz status heartbeat and, while a mission runs, every stage of the loop;
     records its own key space to MCAP unless telemetry.record is false. Ctrl-C or SIGTERM
@@ -86,6 +91,7 @@ def serve(
         return replace(new, telemetry=replace(new.telemetry, foxglove=cfg.telemetry.foxglove)) if foxglove else new
 
     log = EventLog(log_format, cfg.robot_id)
+    check_sim_flag(cfg, config, sim, "its missions", log)
     service = Service(Notifier(log=log))
     sims = simulated_sections(cfg)
     srv = Server(cfg, speed, log=log, service=service if service.enabled else None, reload=reload)
@@ -122,15 +128,20 @@ def serve(
 
 
 
-def check_sim_flag(cfg, config, sim: bool) -> None:  # noqa: ANN001 — Config, the CONFIG argument
-    """Refuse to simulate silently: a config that leaves out pose_source / drive needs --sim."""
+def check_sim_flag(cfg, config, sim: bool, what: str = "this run", log: EventLog | None = None) -> None:  # noqa: ANN001
+    """Refuse to simulate silently: a config that leaves out pose_source / drive needs --sim (run
+    and serve alike). Under --log-format json the refusal is also one journal object."""
     missing = [name for name in ("pose_source", "drive") if name not in cfg.raw]
     if missing and not sim:
         also = f" (nor is {missing[1]})" if len(missing) > 1 else ""
-        raise fail(f"{missing[0]}: not in {config}{also}, so this run would drive a simulated robot; "
-                   f"add --sim to do that on purpose, or try `robotd sim {config}` (faster than real time) or "
-                   f"`robotd demo {config}` (the hardware path, mocked), or add a {missing[0]} section for "
-                   "your hardware (docs/adapters.md)")
+        line = (f"{missing[0]}: not in {config}{also}, so {what} would drive a simulated robot; "
+                f"add --sim to do that on purpose, or try `robotd sim {config}` (faster than real time) or "
+                f"`robotd demo {config}` (the hardware path, mocked), or add a {missing[0]} section for "
+                "your hardware (docs/adapters.md)")
+        if log is not None and log.json:
+            log("error", line, "usage", field=missing[0], exit_code=2)
+            raise typer.Exit(2)
+        raise fail(line)
 
 
 @app.command()
@@ -190,8 +201,7 @@ def run(
     progress = ProgressLine(not quiet, log)
 
     def say_simulated(loop) -> None:  # noqa: ANN001 — the assembled loop: its adapters say what they are
-        parts = [f"{n} ({cfg.adapter_node(n).data.get('type')})" for n, a in
-                 (("pose_source", loop.source), ("drive", loop.sink)) if getattr(a, "simulated", False)]
+        parts = runtime.simulated_parts(cfg, loop.source, loop.sink)
         if parts:
             progress.tag = SIMULATED_TAG
             what = f"simulated run: {', '.join(parts)} — no hardware is driven"

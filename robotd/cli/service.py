@@ -108,6 +108,11 @@ def _unit_for(config: Path, user: bool, watchdog_sec: float, run_as: str | None,
     from robotd.config import shipped
 
     cfg = load_config(config)  # an invalid config is refused here, not at the robot's next boot
+    missing = [name for name in ("pose_source", "drive") if name not in cfg.raw]
+    if missing:  # the unit runs `serve` without --sim, which refuses such a config: a unit that never starts
+        raise fail(f"{missing[0]}: not in {config}, so the service's missions would drive a simulated robot "
+                   f"(`robotd serve` refuses that without --sim); add pose_source and drive sections for the "
+                   "robot's hardware (docs/adapters.md)")
     path = shipped.resolve(config).resolve()
     return unit_name(cfg.robot_id), render_unit(path, cfg.robot_id, cfg.loop.realtime_priority, user,
                                                 watchdog_sec, run_as, (workdir or Path.cwd()).resolve())

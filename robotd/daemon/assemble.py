@@ -53,8 +53,8 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
         ctx.shared.setdefault("ros2_settings", cfg.ros2)
     source = adapters.create(adapters.POSE_SOURCES, cfg.adapter_node("pose_source"), ctx)
     sink = adapters.create(adapters.DRIVE_SINKS, cfg.adapter_node("drive"), ctx)
-    if speed != 1.0 and not (source.simulated and sink.simulated):
-        real = [n for n, a in (("pose_source", source), ("drive", sink)) if not a.simulated]
+    if speed != 1.0 and not (adapters.is_simulated(source) and adapters.is_simulated(sink)):
+        real = [n for n, a in (("pose_source", source), ("drive", sink)) if not adapters.is_simulated(a)]
         raise ConfigError(
             "--speed", f"only allowed when every adapter is simulated; {', '.join(real)} is real hardware"
         )
@@ -66,6 +66,24 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
     loop.telemetry_parts = None
     loop.adapter_shared = ctx.shared  # telemetry.ros2 joins the ROS 2 adapters' session
     return loop
+
+
+def simulated_parts(cfg: Config, source: object, sink: object) -> list[str]:
+    """``pose_source (sim)`` / ``drive (mock)``: those of the two adapters that say they are simulated."""
+    return [f"{n} ({cfg.adapter_node(n).data.get('type')})" for n, a in (("pose_source", source), ("drive", sink))
+            if adapters.is_simulated(a)]
+
+
+def simulated_sections(cfg: Config) -> list[str]:
+    """:func:`simulated_parts` of the config's adapters, created as a run creates them but never
+    opened (a factory reads its options and touches no device), so a command can say "simulated"
+    before it opens anything or asks the user to act — for third-party adapters too."""
+    ctx = AdapterContext(clock=ScaledClock(1.0), start=cfg.start, seed=cfg.sim.seed, loop_rate_hz=cfg.loop.rate_hz)
+    if cfg.ros2 is not None:
+        ctx.shared.setdefault("ros2_settings", cfg.ros2)
+    source = adapters.create(adapters.POSE_SOURCES, cfg.adapter_node("pose_source"), ctx)
+    sink = adapters.create(adapters.DRIVE_SINKS, cfg.adapter_node("drive"), ctx)
+    return simulated_parts(cfg, source, sink)
 
 
 def attach_telemetry(loop: ControlLoop, cfg: Config, say: Callable[[str], None] | None = None) -> None:

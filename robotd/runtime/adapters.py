@@ -25,7 +25,7 @@ from robotd.runtime.clock import Clock
 from robotd.telemetry.samples import PoseSample  # re-exported: adapter authors import it from here
 
 __all__ = ["POSE_SOURCES", "DRIVE_SINKS", "PoseSample", "PoseSource", "DriveSink", "AdapterContext",
-           "DeviceError", "installed", "create"]
+           "DeviceError", "installed", "create", "is_simulated"]
 
 POSE_SOURCES = "robotd.pose_sources"
 DRIVE_SINKS = "robotd.drive_sinks"
@@ -72,6 +72,13 @@ class DriveSink(Protocol):
         """Stop the wheels; returns only once the stop is confirmed (raises if it cannot be)."""
 
     async def close(self) -> None: ...
+
+
+def is_simulated(adapter: object) -> bool:
+    """The one rule for "simulated" (run, serve, demo, calibrate, the summary and its JSON all ask
+    this): the adapter says so with ``simulated = True``. One that does not say — a third-party
+    adapter written without the attribute — is taken for real hardware."""
+    return bool(getattr(adapter, "simulated", False))
 
 
 @dataclass

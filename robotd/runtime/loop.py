@@ -20,7 +20,7 @@ from robotd.control.angles import wrap
 from robotd.control.controller import Controller
 from robotd.control.limits import Limits
 from robotd.control.world import Pose, World
-from robotd.runtime.adapters import DeviceError, DriveSink, PoseSample, PoseSource
+from robotd.runtime.adapters import DeviceError, DriveSink, PoseSample, PoseSource, is_simulated
 from robotd.runtime.clock import Clock, TickSchedule
 from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, command_cap, command_verdict, default_monitors
@@ -443,5 +443,5 @@ class ControlLoop:
             out["events"] = [f"t={max(0.0, t - t0):.3f}s {e}" for t, e in self.events]
         out["stopped"] = self.stop_confirmed_at_end
         # a simulated adapter anywhere means no real robot was driven to this result
-        out["simulated"] = bool(getattr(self.source, "simulated", False) or getattr(self.sink, "simulated", False))
+        out["simulated"] = is_simulated(self.source) or is_simulated(self.sink)
         return out

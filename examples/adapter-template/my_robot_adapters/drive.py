@@ -19,7 +19,7 @@ from robotd.runtime.adapters import AdapterContext, DeviceError
 
 
 class UdpDrive:
-    simulated = False
+    simulated = False  # a real device (robotd.runtime.adapters.is_simulated); True only for a stand-in
 
     def __init__(self, robot: tuple[str, int], answer_timeout_s: float, attempts: int):
         self.robot, self.timeout, self.attempts = robot, answer_timeout_s, attempts

@@ -10,7 +10,7 @@ from my_robot_adapters import drive, pose
 from my_robot_adapters.fake_robot import FakeRobot
 
 from robotd.config.schema import ConfigError, Node
-from robotd.runtime.adapters import AdapterContext, DeviceError, DriveSink, PoseSource
+from robotd.runtime.adapters import AdapterContext, DeviceError, DriveSink, PoseSource, is_simulated
 from robotd.runtime.clock import ScaledClock
 
 
@@ -34,6 +34,12 @@ def make(factory, options: dict, section: str):  # noqa: ANN001, ANN201
 def test_they_implement_robotds_protocols():
     assert isinstance(make(pose.create, {}, "pose_source"), PoseSource)
     assert isinstance(make(drive.create, {}, "drive"), DriveSink)
+
+
+def test_they_say_they_are_real_hardware():
+    """robotd marks a run simulated only when an adapter says so; these talk to a real device."""
+    assert not is_simulated(make(pose.create, {}, "pose_source"))
+    assert not is_simulated(make(drive.create, {}, "drive"))
 
 
 @pytest.mark.parametrize("factory, section, options, field", [
