@@ -210,8 +210,11 @@ def log_layout(
     """A Foxglove layout for a robot, live or from a log: 3D panel (room, obstacles, goal, filtered and
     rejected poses), heading error, v and ω before and after the limits. Import it in Foxglove with
     Layouts → Import from file."""
+    from robotd.config.paths import output_file_problem
     from robotd.telemetry.foxglove import layout
 
+    if out is not None and (why := output_file_problem(str(out))):  # before writing: one line, exit 2
+        raise fail(f"--out: {why}")
     text = layout(robot)
     if out is None:
         typer.echo(text)

@@ -114,8 +114,10 @@ def _parent_problem(p: Path) -> str | None:
     return None
 
 
-def output_file_problem(raw: object) -> str | None:
-    """Why ``raw`` cannot be a file robotd writes (truncating it), or None."""
+def _output_target(raw: object) -> tuple[Path, os.stat_result | None] | str:
+    """What every path robotd writes must pass first (a plain path; not a loop or a dangling link;
+    not under /proc, /sys, /dev): the path and the stat of what it leads to (None: nothing there
+    yet), or why it cannot be written."""
     why = _text_problem(raw)
     if why:
         return why
@@ -129,6 +131,15 @@ def output_file_problem(raw: object) -> str | None:
     why = _in_kernel_tree(real)
     if why:
         return f"{p} {why}"
+    return p, st
+
+
+def output_file_problem(raw: object) -> str | None:
+    """Why ``raw`` cannot be a file robotd writes (truncating it), or None."""
+    target = _output_target(raw)
+    if isinstance(target, str):
+        return target
+    p, st = target
     if st is None:
         if p.parent != p and _follow(p.parent) is None:
             return f"directory {p.parent} does not exist; create it first"
@@ -142,19 +153,10 @@ def output_file_problem(raw: object) -> str | None:
 
 def output_dir_problem(raw: object) -> str | None:
     """Why ``raw`` cannot be a directory robotd creates (if missing) and writes files into, or None."""
-    why = _text_problem(raw)
-    if why:
-        return why
-    p = Path(str(raw))
-    st = _follow(p)
-    if isinstance(st, str):
-        return f"{p} {st}"
-    real, why = _resolved(p)
-    if why:
-        return f"{p} {why}"
-    why = _in_kernel_tree(real)
-    if why:
-        return f"{p} {why}"
+    target = _output_target(raw)
+    if isinstance(target, str):
+        return target
+    p, st = target
     if st is None:
         return _parent_problem(p)
     if not stat.S_ISDIR(st.st_mode):
