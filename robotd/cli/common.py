@@ -182,6 +182,20 @@ def figure_out(path: Path, option: str = "--out") -> Path:
     return path
 
 
+def endpoints_option(values: list[str] | tuple[str, ...] | None, option: str, listen: bool = False) -> tuple[str, ...]:
+    """Zenoh endpoints from the command line, checked as the config's are (telemetry.connect /
+    listen): a malformed one is a usage error naming ``option`` (exit 2), not Zenoh's parse error."""
+    from robotd.config.loader import endpoint_port_problem
+
+    for e in values or ():
+        if "/" not in e:
+            raise fail(f"{option}: {e[:80]!r} is not a Zenoh endpoint; write e.g. tcp/127.0.0.1:7447")
+        problem = endpoint_port_problem(e, allow_zero=listen)
+        if problem:
+            raise fail(f"{option}: {problem}")
+    return tuple(values or ())
+
+
 SIMULATED_TAG = "  [simulated]"
 
 

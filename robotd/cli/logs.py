@@ -12,6 +12,7 @@ from robotd.cli.common import (
     DpiOpt,
     JsonOpt,
     app,
+    endpoints_option,
     fail,
     figure_out,
     load_config,
@@ -242,9 +243,16 @@ def record(
 
     if mode not in ("peer", "client", "router"):
         raise fail(f"--mode: expected peer, client or router, got {mode!r}")
-    s = BusSettings(mode=mode, listen=tuple(listen or ()), connect=tuple(connect or ()),
+    s = BusSettings(mode=mode, listen=endpoints_option(listen, "--listen", listen=True),
+                    connect=endpoints_option(connect, "--connect"),
                     zenoh_config=str(zenoh_config) if zenoh_config else None)
     out = out or Path("logs") / f"record-{stamp()}.mcap"
+    from robotd.config.paths import output_dir_problem, output_file_problem
+
+    # before the session: one line, exit 2, nothing recorded (the recorder creates a missing folder)
+    why = output_dir_problem(str(out.parent)) or (output_file_problem(str(out)) if out.parent.exists() else None)
+    if why:
+        raise fail(f"--out: {why}")
     try:
         session = open_session(s)
     except Exception as e:  # noqa: BLE001 — zenoh reports bad endpoints/configs as generic errors

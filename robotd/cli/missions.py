@@ -17,6 +17,7 @@ from robotd.cli.common import (
     EXIT_NOT_ARRIVED,
     ProgressLine,
     app,
+    endpoints_option,
     fail,
     parse_goal,
 )
@@ -44,7 +45,7 @@ def _robot(robot: str, wildcard: bool = False) -> str:
 def _session(connect: list[str] | None, zconf: Path | None):  # noqa: ANN202 — a zenoh.Session
     from robotd.telemetry.bus import BusError, BusSettings, open_session
 
-    s = BusSettings(listen=(), connect=tuple(connect or ("tcp/127.0.0.1:7447",)),
+    s = BusSettings(listen=(), connect=endpoints_option(connect, "--connect") or ("tcp/127.0.0.1:7447",),
                     zenoh_config=str(zconf) if zconf else None, mode="client")
     try:
         return open_session(s)
