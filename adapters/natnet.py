@@ -35,6 +35,7 @@ from robotd.runtime.adapters import AdapterContext, DeviceError, PoseSample
 from robotd.runtime.clock import Clock
 from robotd.telemetry.quaternion import quaternion_yaw
 from robotd_adapters import natnet_codec as nn
+from robotd_adapters.background import end_task, queued_poses
 from robotd_adapters.vicon_udp import (
     NAMES_KEPT,
     FramedPose,
@@ -226,17 +227,11 @@ class NatNetSource(asyncio.DatagramProtocol):
         self._task = asyncio.ensure_future(self._keepalive())
         self.opened.set()
 
-    async def poses(self) -> AsyncIterator[PoseSample]:
-        while True:
-            yield await self._q.get()
+    def poses(self) -> AsyncIterator[PoseSample]:
+        return queued_poses(self._q)
 
     async def close(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            try:
-                await self._task
-            except (asyncio.CancelledError, Exception):  # noqa: BLE001 — closing, whatever it was doing
-                pass
+        await end_task(self._task)
         if self.transport is not None:
             self._send(nn.request(nn.NAT_DISCONNECT))  # polite: the server stops streaming to us
             self.transport.close()

@@ -31,6 +31,7 @@ from qtm_rt.receiver import Receiver
 from robotd.config.schema import Node
 from robotd.runtime.adapters import AdapterContext, PoseSample
 from robotd.runtime.clock import Clock
+from robotd_adapters.background import end_task, queued_poses
 from robotd_adapters.vicon_udp import (
     NAMES_KEPT,
     FramedPose,
@@ -250,17 +251,11 @@ class QtmSource:
         self._task = asyncio.ensure_future(self._run())
         self.opened.set()
 
-    async def poses(self) -> AsyncIterator[PoseSample]:
-        while True:
-            yield await self._q.get()
+    def poses(self) -> AsyncIterator[PoseSample]:
+        return queued_poses(self._q)
 
     async def close(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            try:
-                await self._task
-            except (asyncio.CancelledError, Exception):  # noqa: BLE001 — closing
-                pass
+        await end_task(self._task)
         if self._conn is not None and self._conn.has_transport():
             self._conn.disconnect()
 

@@ -5,7 +5,6 @@ goes away and comes back under a running mission."""
 
 from __future__ import annotations
 
-import asyncio
 import math
 import struct
 from dataclasses import replace
@@ -17,7 +16,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robotd import config
-from robotd.daemon import assemble as runtime
 from robotd.runtime.clock import ScaledClock
 from robotd_adapters import natnet_codec as nn
 from robotd_adapters.natnet import NatNetSource, ground, yaw_of
@@ -163,45 +161,15 @@ def natnet_cfg(port: int, **loop):
 
 
 def test_unicast_server_away_goes_stale_holds_the_wheels_and_resumes_when_it_is_back():
-    away = (1.0, 2.0)  # the server is gone for a second, then a new one answers on the same port
-    state: dict = {}
+    from server_away import first_stop_after, run_with_server_away
 
-    async def main():
-        clock = ScaledClock()
-        em = NatNetEmitter(lambda: state["robot"].pose(), "robot1", ("127.0.0.1", 0), clock=clock, rate_hz=100)
-        await em.start()
-        port = em.command_port
-        lp = runtime.build(natnet_cfg(port), clock=clock)
-        state["robot"] = lp.sink.robot
-
-        async def serve():
-            nonlocal em
-            await em.run(clock, 100.0, away[0])
-            em.close()
-            state["gone_at"] = clock.now()
-            await clock.sleep_until(away[1])
-            em = NatNetEmitter(lambda: state["robot"].pose(), "robot1", ("127.0.0.1", port), clock=clock, rate_hz=100)
-            await em.start()
-            state["back_at"] = clock.now()
-            try:
-                await em.run(clock, 100.0)
-            finally:
-                em.close()
-
-        task = asyncio.ensure_future(serve())
-        try:
-            await lp.run()
-        finally:
-            task.cancel()
-        return lp
-
-    lp = asyncio.run(main())
+    # the server is gone for a second, then a new one answers on the same port
+    lp, gone, back = run_with_server_away(
+        lambda truth, addr, clock: NatNetEmitter(truth, "robot1", addr, clock=clock, rate_hz=100),
+        lambda em: em.command_port, natnet_cfg)
     s = lp.summary()
-    calls = lp.sink.calls
-    gone, back = state["gone_at"], state["back_at"]
-    first_stop = min(t for t, k, *_ in calls if k == "stop" and t > gone)
+    first_stop = first_stop_after(lp, gone, back)
     assert first_stop - gone <= lp.p.pose_timeout_s + 0.05, "stale within pose_timeout_s (one tick of slack)"
-    assert not [t for t, k, *_ in calls if k == "send" and first_stop < t < back], "wheels held while away"
     assert any("stale" in e for e in s["events"]) and any("resumed" in e for e in s["events"])
     assert s["arrived"], s
     assert s["pose"]["source"]["connects"] >= 2  # it asked the new server again, robotd never restarted

@@ -99,52 +99,19 @@ def test_qtm_gone_holds_the_wheels_and_the_mission_resumes_when_it_is_back():
     from dataclasses import replace
 
     from helpers import ROOT
+    from server_away import first_stop_after, run_with_server_away
 
     from robotd import config
-    from robotd.daemon import assemble as runtime
 
-    away = (1.0, 2.0)
-    state: dict = {}
-
-    async def main():
-        clock = ScaledClock()
-        em = qe.QtmEmitter(lambda: state["robot"].pose(), "robot1", ("127.0.0.1", 0), clock=clock, rate_hz=100)
-        await em.start()
-        port = em.port
+    def qtm_cfg(port: int):  # noqa: ANN202 — a Config
         cfg = config.load(ROOT / "configs" / "sim.yaml")
-        cfg = replace(cfg, pose_source={"type": "qtm", "host": f"127.0.0.1:{port}", "body": "robot1"})
-        lp = runtime.build(cfg, clock=clock)
-        state["robot"] = lp.sink.robot
+        return replace(cfg, pose_source={"type": "qtm", "host": f"127.0.0.1:{port}", "body": "robot1"})
 
-        async def serve():
-            nonlocal em
-            await em.run(clock, 100.0, away[0])
-            em.close()  # QTM closed: connections cut, nothing listening
-            state["gone_at"] = clock.now()
-            await clock.sleep_until(away[1])
-            em = qe.QtmEmitter(lambda: state["robot"].pose(), "robot1", ("127.0.0.1", port), clock=clock,
-                               rate_hz=100)
-            await em.start()
-            state["back_at"] = clock.now()
-            try:
-                await em.run(clock, 100.0)
-            finally:
-                em.close()
-
-        task = asyncio.ensure_future(serve())
-        try:
-            await lp.run()
-        finally:
-            task.cancel()
-        return lp
-
-    lp = asyncio.run(main())
+    lp, gone, back = run_with_server_away(
+        lambda truth, addr, clock: qe.QtmEmitter(truth, "robot1", addr, clock=clock, rate_hz=100),
+        lambda em: em.port, qtm_cfg)
     s = lp.summary()
-    calls = lp.sink.calls
-    gone, back = state["gone_at"], state["back_at"]
-    first_stop = min(t for t, k, *_ in calls if k == "stop" and t > gone)
-    assert first_stop - gone <= lp.p.pose_timeout_s + 0.05
-    assert not [t for t, k, *_ in calls if k == "send" and first_stop < t < back]
+    assert first_stop_after(lp, gone, back) - gone <= lp.p.pose_timeout_s + 0.05
     assert any("resumed" in e for e in s["events"]) and s["arrived"], s
     assert s["pose"]["source"]["connects"] >= 2
 

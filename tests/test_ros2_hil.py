@@ -16,16 +16,17 @@ import time
 from pathlib import Path
 
 import pytest
+import ros2_router
 import yaml
 import zenoh
-from helpers import CLI, ROOT, PortTaken, free_port, on_free_port, procs, read_stderr_until
+from helpers import CLI, ROOT, free_port, procs, read_stderr_until
 
 from robotd.plant.robot import SimRobot
 from robotd.runtime.clock import ScaledClock
-from robotd.telemetry.bus import BusError, BusSettings, open_session
+from robotd.telemetry.bus import BusSettings, open_session
 from robotd.telemetry.ros2 import types, wire
 from robotd.telemetry.ros2.graph import Ros2Settings
-from robotd_adapters.ros2_base import MockRos2Base, start_router
+from robotd_adapters.ros2_base import MockRos2Base
 
 pytest.importorskip("pycdr2")
 from ros2_idl import MarkerArray, PoseStamped, Twist, TwistStamped  # noqa: E402
@@ -35,19 +36,7 @@ RATE_HZ = 50.0
 CONFIGS = ROOT / "configs"
 
 
-@pytest.fixture
-def router():
-    def start(port: int) -> zenoh.Session:
-        try:
-            return start_router(f"tcp/127.0.0.1:{port}")
-        except BusError as e:
-            raise PortTaken from e
-
-    port, r = on_free_port(start)
-    try:
-        yield f"tcp/127.0.0.1:{port}"
-    finally:
-        r.close()
+router = ros2_router.router  # the fixture: rmw_zenohd's stand-in on a free port
 
 
 class Spy:

@@ -8,36 +8,22 @@ import math
 import time
 
 import pytest
-import zenoh
-from helpers import PortTaken, on_free_port
+import ros2_router
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from robotd.config.schema import ConfigError, Node
 from robotd.runtime.adapters import AdapterContext
 from robotd.runtime.clock import ScaledClock
-from robotd.telemetry.bus import BusError, BusSettings, open_session
+from robotd.telemetry.bus import BusSettings, open_session
 from robotd.telemetry.ros2 import types, wire
 from robotd.telemetry.ros2.graph import Participant, Ros2Settings
-from robotd_adapters.ros2_base import start_router
 from robotd_adapters.ros2_pose import INBOX, Ros2PoseSource, create_source
 
 TOPIC = "/mocap/r1/pose"
 
 
-@pytest.fixture
-def router():
-    def start(port: int) -> zenoh.Session:
-        try:
-            return start_router(f"tcp/127.0.0.1:{port}")
-        except BusError as e:
-            raise PortTaken from e
-
-    port, r = on_free_port(start)
-    try:
-        yield f"tcp/127.0.0.1:{port}"
-    finally:
-        r.close()
+router = ros2_router.router  # the fixture: rmw_zenohd's stand-in on a free port
 
 
 def source(endpoint: str = "tcp/127.0.0.1:7447", **opts) -> Ros2PoseSource:

@@ -25,6 +25,19 @@ from robotd_adapters.coroware import Kinematics
 _KIN = Kinematics()  # the mock robot's defaults are the config's defaults
 
 
+def check_emitter_options(rate: float, frame0: int, frame_limit: int, **probabilities: float) -> None:
+    """The emitters' shared option bounds (vicon-emit, mocap-emit): frames per second, the first
+    frame number below the protocol's ``frame_limit`` (Vicon 2³², NatNet/QTM 2³¹), and each fault
+    probability 0 … 1 — a mistake is one line naming the option (``spike_prob`` → ``--spike-prob``)."""
+    if not 0 < rate <= 100_000:
+        raise fail(f"--rate: expected a number > 0 and ≤ 100000, got {rate:g}")
+    if not 0 <= frame0 < frame_limit:
+        raise fail(f"--frame0: expected 0 … {frame_limit - 1}, got {frame0}")
+    for name, p in probabilities.items():
+        if not 0 <= p <= 1:
+            raise fail(f"--{name.replace('_', '-')}: expected a probability 0 … 1, got {p:g}")
+
+
 @app.command("vicon-emit")
 def vicon_emit(
     to: Annotated[str, typer.Option(help="Destination HOST:PORT (loopback only).")] = "127.0.0.1:51001",
@@ -63,14 +76,8 @@ def vicon_emit(
     except ConfigError as e:
         raise fail(str(e)) from None
     x, y, th = parse_pose(pose, "--pose")
-    if not 0 < rate <= 100_000:
-        raise fail(f"--rate: expected a number > 0 and ≤ 100000, got {rate:g}")
-    if not 0 <= frame0 < 2**32:
-        raise fail(f"--frame0: expected 0 … 4294967295, got {frame0}")
-    for name, p in (("--spike-prob", spike_prob), ("--drop-prob", drop_prob), ("--dup-prob", dup_prob),
-                    ("--reorder-prob", reorder_prob), ("--garbage-prob", garbage_prob)):
-        if not 0 <= p <= 1:
-            raise fail(f"{name}: expected a probability 0 … 1, got {p:g}")
+    check_emitter_options(rate, frame0, 2**32, spike_prob=spike_prob, drop_prob=drop_prob, dup_prob=dup_prob,
+                          reorder_prob=reorder_prob, garbage_prob=garbage_prob)
     if freeze_at is not None and not (math.isfinite(freeze_at) and freeze_at >= 0):
         raise fail(f"--freeze-at: expected seconds ≥ 0, got {freeze_at:g}")
     faults = Faults(spike_prob=spike_prob, startup_burst=startup_burst, drop_prob=drop_prob, dup_prob=dup_prob,
@@ -144,14 +151,8 @@ def mocap_emit(
     if up_axis not in ("y", "z"):
         raise fail(f"--up-axis: expected y or z; got {up_axis!r}")
     x, y, th = parse_pose(pose, "--pose")
-    if not 0 < rate <= 100_000:
-        raise fail(f"--rate: expected a number > 0 and ≤ 100000, got {rate:g}")
-    if not 0 <= frame0 < 2**31:
-        raise fail(f"--frame0: expected 0 … 2147483647, got {frame0}")
-    for name, p in (("--spike-prob", spike_prob), ("--drop-prob", drop_prob), ("--dup-prob", dup_prob),
-                    ("--reorder-prob", reorder_prob), ("--garbage-prob", garbage_prob)):
-        if not 0 <= p <= 1:
-            raise fail(f"{name}: expected a probability 0 … 1, got {p:g}")
+    check_emitter_options(rate, frame0, 2**31, spike_prob=spike_prob, drop_prob=drop_prob, dup_prob=dup_prob,
+                          reorder_prob=reorder_prob, garbage_prob=garbage_prob)
     faults = Faults(spike_prob=spike_prob, startup_burst=startup_burst, drop_prob=drop_prob, dup_prob=dup_prob,
                     reorder_prob=reorder_prob, garbage_prob=garbage_prob, extra_objects=extra_objects)
 

@@ -114,10 +114,9 @@ def _parent_problem(p: Path) -> str | None:
     return None
 
 
-def _output_target(raw: object) -> tuple[Path, os.stat_result | None] | str:
-    """What every path robotd writes must pass first (a plain path; not a loop or a dangling link;
-    not under /proc, /sys, /dev): the path and the stat of what it leads to (None: nothing there
-    yet), or why it cannot be written."""
+def _target(raw: object) -> tuple[Path, os.stat_result | None] | str:
+    """A plain path (no NUL, no control character, within the kernel's lengths) that is not a loop
+    or a dangling link: the path and the stat of what it leads to (None: nothing there yet), or why not."""
     why = _text_problem(raw)
     if why:
         return why
@@ -125,13 +124,23 @@ def _output_target(raw: object) -> tuple[Path, os.stat_result | None] | str:
     st = _follow(p)
     if isinstance(st, str):
         return f"{p} {st}"
-    real, why = _resolved(p)
-    if why:
-        return f"{p} {why}"
-    why = _in_kernel_tree(real)
-    if why:
-        return f"{p} {why}"
     return p, st
+
+
+def _placement_problem(p: Path) -> str | None:
+    """Why ``p`` (its symlinks resolved) is no place for a file: unresolvable, or under /proc, /sys, /dev."""
+    real, why = _resolved(p)
+    why = why or _in_kernel_tree(real)
+    return f"{p} {why}" if why else None
+
+
+def _output_target(raw: object) -> tuple[Path, os.stat_result | None] | str:
+    """What every path robotd writes must pass first: :func:`_target`, then :func:`_placement_problem`."""
+    target = _target(raw)
+    if isinstance(target, str):
+        return target
+    why = _placement_problem(target[0])
+    return why if why else target
 
 
 def output_file_problem(raw: object) -> str | None:
@@ -168,19 +177,15 @@ def output_dir_problem(raw: object) -> str | None:
 
 def input_file_problem(raw: object) -> str | None:
     """Why ``raw`` cannot be a file robotd reads (a log, a Zenoh config), or None."""
-    why = _text_problem(raw)
-    if why:
-        return why
-    p = Path(str(raw))
-    st = _follow(p)
-    if isinstance(st, str):
-        return f"{p} {st}"
+    target = _target(raw)
+    if isinstance(target, str):
+        return target
+    p, st = target
     if st is None:
         return f"file not found: {p}"
-    real, why = _resolved(p)
-    why = why or _in_kernel_tree(real)
+    why = _placement_problem(p)
     if why:
-        return f"{p} {why}"
+        return why
     if not stat.S_ISREG(st.st_mode):
         return f"{p} is {_kind(st.st_mode)}; give the path of a regular file"
     if not os.access(p, os.R_OK):
