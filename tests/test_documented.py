@@ -307,3 +307,19 @@ def test_every_documented_json_field_is_seen(tmp_path):
         src = _test_source(ref)
         assert src is not None and f'"{f}"' in src, f"{f}: {ref} does not exist or does not look at it"
     assert demo_fields <= set(SOMETIMES), demo_fields - set(SOMETIMES)
+
+
+def test_the_journal_json_fields_docs_service_md_shows_are_written(tmp_path):
+    """docs/service.md's `--log-format json` example: every field it shows is in a real run's lines."""
+    text = (ROOT / "docs" / "service.md").read_text()
+    example = json.loads(text.split("`--log-format json` writes one JSON object per line", 1)[1]
+                         .split("```json", 1)[1].split("```", 1)[0])
+    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    d["telemetry"] = {"listen": ["tcp/127.0.0.1:0"], "record": False}
+    cfg = tmp_path / "j.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    r = robotd("run", str(cfg), "--speed", "10", "--log-format", "json", cwd=tmp_path, timeout=120)
+    lines = [json.loads(ln) for ln in r.stderr.strip().splitlines()]  # every line one object
+    seen = set().union(*lines)
+    assert r.returncode in (0, 1) and set(example) <= seen, set(example) - seen
+    assert {ln["level"] for ln in lines} <= {"debug", "info", "notice", "warning", "error", "critical"}
