@@ -109,6 +109,27 @@ def test_serve_with_sim_serves_and_says_its_missions_are_simulated(tmp_path):
     assert code == 143, "".join(d.err)  # SIGTERM, as documented
 
 
+def test_a_reload_that_drops_the_adapters_is_refused_without_sim(tmp_path):
+    """SIGHUP cannot turn a served robot into a simulated one: the old config stays."""
+    import signal
+
+    from zenoh_lab import Proc
+
+    cfg = sim_yaml(tmp_path)
+    d = Proc("serve", str(cfg), "--log-format", "json", cwd=tmp_path)
+    try:
+        d.wait_line("serving")
+        scenario = yaml.safe_load(cfg.read_text())
+        del scenario["pose_source"], scenario["drive"]
+        cfg.write_text(yaml.safe_dump(scenario))
+        d.p.send_signal(signal.SIGHUP)
+        refused = json.loads(d.wait_line("config reload refused"))
+        assert "pose_source: not in the new config" in refused["reason"] and "--sim" in refused["reason"], refused
+    finally:
+        code = d.stop()
+    assert code == 143, "".join(d.err)
+
+
 def test_service_refuses_a_config_whose_serve_would_need_sim(tmp_path):
     """The unit runs `robotd serve CONFIG` without --sim: for a scenario it would never start."""
     r = robotd("service", "show", "lab-s3", cwd=tmp_path, timeout=60)

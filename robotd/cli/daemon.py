@@ -88,6 +88,10 @@ def serve(
         from robotd.config import loader
 
         new = loader.load(cfg.path)
+        missing = [name for name in ("pose_source", "drive") if name not in new.raw]
+        if missing and not sim:  # as at start: no simulated missions unless served with --sim
+            raise ConfigError(missing[0], "not in the new config, so its missions would drive a simulated robot; "
+                                          "serve was started without --sim")
         return replace(new, telemetry=replace(new.telemetry, foxglove=cfg.telemetry.foxglove)) if foxglove else new
 
     log = EventLog(log_format, cfg.robot_id)
