@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from robotd.config import Config
-from robotd.control.batch_angles import wrap
+from robotd.plant.batch_unicycle import unicycle_step
 
 
 class BatchPlant(Protocol):
@@ -30,17 +30,7 @@ class IdealUnicycle:
 
     def step(self, x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray,
              dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        straight = np.abs(w) < 1e-9  # second-order expansion avoids the 0/0 of the arc formula
-        th2 = th + w * dt
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = v / w
-            xa = x + r * (np.sin(th2) - np.sin(th))
-            ya = y - r * (np.cos(th2) - np.cos(th))
-        if straight.any():
-            hm = th + 0.5 * w * dt
-            xa = np.where(straight, x + v * dt * np.cos(hm), xa)
-            ya = np.where(straight, y + v * dt * np.sin(hm), ya)
-        return xa, ya, wrap(th2)
+        return unicycle_step(x, y, th, v, w, dt)
 
     def keep(self, idx: np.ndarray) -> None:
         pass

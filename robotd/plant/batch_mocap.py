@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 
-from robotd.control.batch_angles import wrap
 from robotd.plant.batch_random import BatchRandom
 from robotd.plant.mocap import SpikeModel
 
