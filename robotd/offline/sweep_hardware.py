@@ -7,9 +7,9 @@ The order of operations per tick is :func:`robotd.offline.sim.simulate`'s, robot
    gate (robotd/runtime/batch_outliers.py);
 2. the true pose: a collision (clearance ≤ 0) ends the run;
 3. the monitors in `default_monitors`' order: the motion monitor's speed earning
-   (runtime/monitors/batch_motion.py), the mission timeout, no pose yet (hold; none after
-   ``loop.startup_timeout_s`` is a fault), a stale pose (hold, or abort), the measured pose
-   outside free space (fault);
+   (runtime/monitors/batch_motion.py), the mission timeout, the stall watchdog
+   (runtime/monitors/batch_stall.py), no pose yet (hold; none after ``loop.startup_timeout_s``
+   is a fault), a stale pose (hold, or abort), the measured pose outside free space (fault);
 4. the controller on the newest accepted pose, the limits, the speed-earned cap, the last line
    (runtime/monitors/batch_last_line.py), and the command to the drive (or a stop).
 
@@ -17,11 +17,12 @@ A finished robot's stop reaches the board and its wheels spin down (``SimRobot.a
 the sweep, all of them at once. Randomness: start j draws from ``random.Random(seed_j)`` exactly
 as `robotd sim --seed seed_j` does (``start_seed``), so each start's result is that command's.
 
-Differences from the single-robot loop, all of them documented in docs/sweep.md: the stall
-watchdog and the frozen-pose monitor are not modelled (a robot that stops making progress runs
-to the end of the duration and is classified there); a robot whose pose goes stale after its
-first one still updates its controller's arrival window on held ticks; the controllers of robots
-whose first pose came at different ticks are kept apart until their arrival windows line up.
+Differences from the single-robot loop, all of them documented in docs/sweep.md: the
+frozen-pose monitor is not modelled (a mocap with noise never repeats a pose bit for bit), nor
+the motion monitor's fault (the sweep's drive is the configured one); a robot whose pose goes
+stale after its first one still updates its controller's arrival window on held ticks; the
+controllers of robots whose first pose came at different ticks are kept apart until their
+arrival windows line up.
 """
 
 from __future__ import annotations
@@ -46,11 +47,12 @@ from robotd.plant.wheels import Kinematics
 from robotd.runtime.batch_outliers import BatchGate
 from robotd.runtime.monitors.batch_last_line import BatchLastLine
 from robotd.runtime.monitors.batch_motion import BatchMotion
+from robotd.runtime.monitors.batch_stall import BatchStall
 from robotd.runtime.monitors.motion import MotionParams
 
 TickHook = Callable[[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int], None]
 # how a run ended, before the sweep's classes (see ``run_hardware_sweep``)
-END_ARRIVED, END_COLLIDED, END_FAULT, END_TIMEOUT = range(4)
+END_ARRIVED, END_COLLIDED, END_FAULT, END_TIMEOUT, END_STALLED = range(5)
 FAULTS = ("", "no pose within the start-up timeout", "measured pose outside free space", "stale pose (abort)")
 
 
@@ -142,8 +144,8 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
 
     ``on_tick(t, ids, x, y, θ, i)`` sees the true poses of the robots still running after each tick's
     plant step (the sweep's stall and timeout bookkeeping). Returns arrays per start: ``end``
-    (END_*), ``fault`` (index into FAULTS), ``t`` (the tick it ended), ``x, y, th`` (at rest),
-    ``minc`` (the smallest clearance of the true and the measured poses), ``refused``.
+    (END_*; END_STALLED: the stall watchdog), ``fault`` (index into FAULTS), ``t`` (the tick it
+    ended), ``x, y, th`` (at rest), ``minc`` (the smallest clearance of the true and the measured poses), ``refused``.
     """
     wall0 = time.perf_counter()
     p = plant or hardware_plant(cfg)
@@ -163,6 +165,13 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
     capping = motion_p.enabled and motion_p.earn_s > 0
     last = (BatchLastLine(clearance, n, limits.accel_max, 1.0 / loop.rate_hz, motion_p.lag_s, dt)
             if limits is not None else None)
+    subtick = drive_subtick(cfg.drive)
+    stall = None
+    if loop.stall_window_s > 0:
+        res = kin.resolution() if (kin is not None and not subtick) else None
+        stall = BatchStall(n, cfg.goal, loop.stall_window_s, loop.stall_progress_m, loop.stall_progress_deg,
+                           loop.pose_timeout_s,
+                           resolution=None if res is None else (res["m_per_s_per_tick"], res["rad_per_s_per_tick"]))
     env = BatchEnvelope(clearance, limits, cfg.envelope_params()) if limits is not None else None
     field = BatchField(cfg.reference_field())
     ctls = _Controllers(lambda: BatchController(field, cfg.controller, env), cfg.controller.arrive_window_s)
@@ -199,7 +208,7 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
         tail_t.append(np.full(rows.size, t))
         keep = np.setdiff1d(np.arange(gid.size), rows)
         ctls.drop(ids[started[rows]])
-        for obj in (hw, motion) + ((mocap,) if mocap else ()) + ((gate,) if gate else ()) + ((last,) if last else ()):
+        for obj in (hw, motion) + tuple(o for o in (mocap, gate, last, stall) if o is not None):
             obj.keep(keep)
         gid, has, lt, lx, ly, lth = gid[keep], has[keep], lt[keep], lx[keep], ly[keep], lth[keep]
         pv, pw, p_at, moving, minc, started = pv[keep], pw[keep], p_at[keep], moving[keep], minc[keep], started[keep]
@@ -244,6 +253,11 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
         ended_fault = np.zeros(gid.size, np.int8)
         if t > duration_s:  # the mission timeout
             verdict[:] = 2
+        stalled = np.zeros(gid.size, bool)
+        if stall is not None:
+            j = np.flatnonzero((verdict == 0) & has)
+            stalled[j] = stall.check(j, t, lt[j], lx[j], ly[j], lth[j], pv[j], pw[j])
+            verdict[stalled] = 2
         first = (verdict == 0) & ~has
         verdict[first] = np.where(t > loop.startup_timeout_s, 2, 1)
         ended_fault[first & (verdict == 2)] = 1
@@ -300,6 +314,7 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
         # the runs that ended this tick: arrived, or ended by a monitor
         code = np.full(gid.size, -1, np.int8)
         code[verdict == 2] = np.where(ended_fault[verdict == 2] > 0, END_FAULT, END_TIMEOUT)
+        code[stalled] = END_STALLED
         code[rows[arrived]] = END_ARRIVED
         done = np.flatnonzero(code >= 0)
         finish(done, t, code[done], ended_fault[done])
