@@ -39,6 +39,9 @@ def sim(
     start: Annotated[str | None, typer.Option(
         help="Start pose X,Y,THETA_DEG instead of the config's (e.g. one of `robotd sweep`'s worst starts).",
         show_default=False)] = None,
+    seed: Annotated[int | None, typer.Option(
+        help="Seed of the plant's randomness (mocap noise, spikes) instead of sim.seed (a `robotd sweep "
+             "--plant hardware` start's; plant.seed, when set, wins).", min=0, show_default=False)] = None,
 ) -> None:
     """Simulate the configured mission as fast as possible, with the daemon's limits and safety monitors,
     on the config's plant (default: an ideal unicycle; see the plant section of configs/annotated.yaml).
@@ -79,7 +82,7 @@ def sim(
 
     tel = StageTelemetry(emit, cfg.world, cfg.goal, 0.0)
     try:
-        res = simulate_config(cfg, plant_p, tel)
+        res = simulate_config(cfg, plant_p, tel, seed=seed)
     finally:
         log.close()
     csv = base.with_suffix(".csv")
@@ -339,8 +342,10 @@ def sweep(
         "--random-headings/--even-headings",
         help="Headings uniform at random, or evenly spaced from 0°. Default: random for --starts, even for --grid.",
         show_default=False)] = None,
-    plant: Annotated[str, typer.Option(help="Plant: ideal (the exact unicycle of `robotd sim`) or hardware.")]
-    = "ideal",
+    plant: Annotated[str, typer.Option(
+        help="Plant: ideal (the exact unicycle of `robotd sim`) or hardware (`robotd sim --plant hardware`'s: "
+             "drive ticks, serial line, lag, slip, mocap noise and spikes through the outlier gate, the monitors; "
+             "start j seeded sim.seed + j).")] = "ideal",
     duration: Annotated[float | None, typer.Option(
         help="Simulated seconds per start (default: the config's sim.duration_s).", show_default=False)] = None,
     dt: Annotated[float | None, typer.Option(
@@ -389,6 +394,15 @@ def sweep(
         make_plant(plant)
     except KeyError as e:
         raise fail(f"--plant: {e.args[0]}; use --plant ideal") from None
+    if plant == "hardware":
+        from robotd.offline.sweep_hardware import hardware_plant, unsupported
+
+        try:
+            why = unsupported(hardware_plant(cfg))
+        except ConfigError as e:
+            raise fail(str(e)) from None
+        if why:
+            raise fail(f"--plant hardware: {why}")
     n_all = 1000 if starts is None else starts
     n_wall = 0 if cells is not None else int(round(near_wall * n_all))
     ss = make_starts(cfg.world, n=n_all - n_wall, grid=cells, headings=headings, random_headings=random_headings,

@@ -32,14 +32,14 @@ from robotd.offline.sweep_clearance import BatchClearance
 from robotd.offline.sweep_plant import make_plant
 from robotd.offline.sweep_starts import Starts
 
-OUTCOMES = ("arrived", "collided", "stalled", "timeout")
-ARRIVED, COLLIDED, STALLED, TIMEOUT = range(4)
+OUTCOMES = ("arrived", "collided", "stalled", "timeout", "faulted")
+ARRIVED, COLLIDED, STALLED, TIMEOUT, FAULTED = range(5)  # faulted: a monitor ended it (hardware plant)
 # Why a timeout did not arrive, judged on the same last window as the stall rule (first match wins):
 # by the goal through the whole window but never inside the arrival rule; not moving (against a
 # boundary, say); turning full circles; still getting nearer (more than 1 cm over the window: a
 # longer --duration would see it arrive); none of these.
 TIMEOUT_CLASSES = ("arrival_boundary", "blocked", "circling", "crawling", "wandering")
-SIM_REASON = {"arrived": "arrived", "collided": "fault", "stalled": "timeout", "timeout": "timeout"}
+SIM_REASON = {"arrived": "arrived", "collided": "fault", "stalled": "timeout", "timeout": "timeout", "faulted": "fault"}
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,11 @@ class SweepResult:
     stall_window_s: float
     wall_s: float
     steps: int
+    # the hardware plant's: each start's seed (`robotd sim --seed`), what ended it when a monitor
+    # did ("stall watchdog", a fault), the commands the last line refused
+    seeds: np.ndarray | None = None
+    ended_by: np.ndarray | None = None
+    refused: np.ndarray | None = None
 
     def counts(self) -> dict[str, int]:
         return {name: int(np.count_nonzero(self.outcome == k)) for k, name in enumerate(OUTCOMES)}
@@ -123,6 +128,10 @@ class _Batch:
 def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
               progress: Callable[[Progress], None] | None = None,
               cps: list[CriticalPoint] | None = None) -> SweepResult:
+    if params.plant == "hardware":  # an event-driven loop of its own (robotd/offline/sweep_hardware.py)
+        from robotd.offline.sweep_hardware import hardware_result
+
+        return hardware_result(cfg, starts, params, progress, cps)
     wall0 = time.perf_counter()
     world, goal, dt = cfg.world, cfg.goal, params.dt
     clearance = BatchClearance(world)
@@ -254,7 +263,7 @@ def worst_starts(r: SweepResult, k: int = 5) -> list[int]:
     """Up to k of each class, worst first: collisions (smallest clearance first), stalls and
     timeouts (smallest clearance first), then the slowest arrivals."""
     out: list[int] = []
-    for kind in (COLLIDED, STALLED, TIMEOUT):
+    for kind in (COLLIDED, FAULTED, STALLED, TIMEOUT):
         j = np.flatnonzero(r.outcome == kind)
         out += j[np.argsort(r.min_clearance_m[j], kind="stable")][:k].tolist()
     j = np.flatnonzero(r.outcome == ARRIVED)
@@ -268,18 +277,28 @@ MAX_LISTED = 1000  # non-arrivals listed one by one in the summary (all of them,
 def why(r: SweepResult, j: int) -> str | None:
     """The timeout class of start j (None for the other outcomes)."""
     k = int(r.timeout_class[j])
+    if k < 0 and r.ended_by is not None and r.ended_by[j]:
+        return str(r.ended_by[j])
     return TIMEOUT_CLASSES[k] if k >= 0 else None
+
+
+def rerun(r: SweepResult, j: int, config_path: str) -> str:
+    """The `robotd sim` line that reruns start j (on the hardware plant with its seed)."""
+    line = f"robotd sim {config_path} --start {start_arg(r, j)}"
+    if r.params.plant == "hardware":
+        line += " --plant hardware" + ("" if r.seeds is None else f" --seed {int(r.seeds[j])}")
+    return line
 
 
 def non_arrivals(r: SweepResult, config_path: str) -> list[dict]:
     """Every start that did not arrive, with why and the line that reruns it (collided, stalled, timeout)."""
     out = []
-    for kind in (COLLIDED, STALLED, TIMEOUT):
+    for kind in (COLLIDED, FAULTED, STALLED, TIMEOUT):
         j = np.flatnonzero(r.outcome == kind)
         for i in j[np.argsort(r.min_clearance_m[j], kind="stable")].tolist():
             out.append({"index": i, "outcome": OUTCOMES[kind], "why": why(r, i), "start": start_dict(r, i),
                         "min_clearance_m": float(r.min_clearance_m[i]),
-                        "rerun": f"robotd sim {config_path} --start {start_arg(r, i)}"})
+                        "rerun": rerun(r, i, config_path)})
     return out[:MAX_LISTED]
 
 
@@ -294,7 +313,7 @@ def summary(r: SweepResult, config_path: str) -> dict:
             "final_pose": {"x": float(r.x[j]), "y": float(r.y[j]), "theta_deg": math.degrees(float(r.theta[j]))},
             "critical_point": None if cp < 0 else {"x": r.critical_points[cp].x, "y": r.critical_points[cp].y,
                                                    "kind": r.critical_points[cp].kind},
-            "rerun": f"robotd sim {config_path} --start {start_arg(r, j)}",
+            "rerun": rerun(r, j, config_path),
         })
     stalls: dict[int, int] = {}
     for cp in r.critical_point[r.critical_point >= 0].tolist():

@@ -50,7 +50,7 @@ from robotd.runtime.monitors.batch_motion import BatchMotion
 from robotd.runtime.monitors.batch_stall import BatchStall
 from robotd.runtime.monitors.motion import MotionParams
 
-TickHook = Callable[[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int], None]
+TickHook = Callable[[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, dict], None]
 # how a run ended, before the sweep's classes (see ``run_hardware_sweep``)
 END_ARRIVED, END_COLLIDED, END_FAULT, END_TIMEOUT, END_STALLED = range(5)
 FAULTS = ("", "no pose within the start-up timeout", "measured pose outside free space", "stale pose (abort)")
@@ -142,7 +142,7 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
                        ) -> dict[str, np.ndarray]:
     """Every start (x0, y0, θ0) as `robotd sim --plant hardware --seed seeds[j]` runs it.
 
-    ``on_tick(t, ids, x, y, θ, i)`` sees the true poses of the robots still running after each tick's
+    ``on_tick(t, ids, x, y, θ, i, out)`` sees the true poses of the robots still running after each tick's
     plant step (the sweep's stall and timeout bookkeeping). Returns arrays per start: ``end``
     (END_*; END_STALLED: the stall watchdog), ``fault`` (index into FAULTS), ``t`` (the tick it
     ended), ``x, y, th`` (at rest), ``minc`` (the smallest clearance of the true and the measured poses), ``refused``.
@@ -233,7 +233,7 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
         hw.clock = np.maximum(hw.clock, t)
         hw.advance(allr)
         if on_tick is not None:
-            on_tick(t, gid, hw.x, hw.y, hw.th, i)
+            on_tick(t, gid, hw.x, hw.y, hw.th, i, out)
         # 2. a collision of the true pose ends the run
         if i > 0:
             c = clearance(hw.x, hw.y)
@@ -330,4 +330,87 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
     return out
 
 
-__all__ = ["run_hardware_sweep", "hardware_plant", "start_seeds", "unsupported", "FAULTS"]
+
+def hardware_result(cfg: Config, starts, params, progress=None, cps=None):  # noqa: ANN001, ANN201
+    """`robotd sweep --plant hardware`: a SweepResult (robotd/offline/sweep.py) of every start, with the
+    sweep's own classes on top of the sim's outcome (the critical-point stall and the timeout classes
+    of the last window, judged on the true poses at the ticks) and each start's seed."""
+    from robotd.offline import sweep as sw
+
+    wall0 = time.perf_counter()
+    n = len(starts)
+    plant = hardware_plant(cfg)
+    seeds = start_seeds(cfg, n, plant)
+    cps = sw.spurious_critical_points(cfg) if cps is None else cps
+    stall_r, stall_w = sw.stall_defaults(cfg, params)
+    cpx = np.array([c.x for c in cps]).reshape(-1, 1)
+    cpy = np.array([c.y for c in cps]).reshape(-1, 1)
+    dt = params.dt
+    steps = int(round(params.duration_s / dt))
+    track_from = max(0, min(steps - 1, int(np.floor((params.duration_s - stall_w) / dt + 1e-9)) - 1))
+    x, y = starts.x.astype(float), starts.y.astype(float)
+    b = sw._Batch(np.arange(n), x.copy(), y.copy(), starts.theta.astype(float), np.zeros(n), np.zeros(n),
+                  np.zeros(n), np.full(n, -1, np.int32), np.zeros(n), x.copy(), y.copy(), np.zeros(n), np.zeros(n))
+    ended = {"n": 0}
+
+    def on_tick(t, ids, px, py, pth, i, out) -> None:  # noqa: ANN001 — the tick's true poses
+        if i > track_from:
+            b.tail_turn[ids] += np.abs(sw.wrap(pth - b.th[ids]))
+            b.tail_path[ids] += np.hypot(px - b.x[ids], py - b.y[ids])
+            if cps:
+                d2 = (px - cpx) ** 2 + (py - cpy) ** 2
+                k = np.argmin(d2, axis=0)
+                within = d2[k, np.arange(k.size)] <= stall_r * stall_r
+                k = np.where(within, k, -1).astype(np.int32)
+                b.near_since[ids] = np.where(k != b.near_cp[ids], t, b.near_since[ids])
+                b.near_cp[ids] = k
+        elif i == track_from:
+            b.tail_x[ids], b.tail_y[ids] = px, py
+        b.x[ids], b.y[ids], b.th[ids] = px, py, pth
+        if progress is not None and (i % 25 == 0 or ids.size != ended["n"]):
+            ended["n"] = ids.size
+            done = np.setdiff1d(np.arange(n), ids)
+            e = out["end"][done]
+            counts = {"arrived": int(np.count_nonzero(e == END_ARRIVED)),
+                      "collided": int(np.count_nonzero(e == END_COLLIDED)),
+                      "stalled": int(np.count_nonzero(e == END_STALLED)), "timeout": 0,
+                      "faulted": int(np.count_nonzero(e == END_FAULT))}
+            progress(sw.Progress(t, params.duration_s, int(ids.size), counts))
+
+    out = run_hardware_sweep(cfg, starts.x, starts.y, starts.theta, dt, params.duration_s, params.limits, seeds,
+                             plant, on_tick)
+    end = out["end"]
+    outcome = np.full(n, sw.TIMEOUT, np.int8)
+    outcome[end == END_ARRIVED] = sw.ARRIVED
+    outcome[end == END_COLLIDED] = sw.COLLIDED
+    outcome[end == END_FAULT] = sw.FAULTED
+    outcome[end == END_STALLED] = sw.STALLED
+    cp_of = np.full(n, -1, np.int32)
+    tclass = np.full(n, -1, np.int8)
+    late = np.flatnonzero((end == END_TIMEOUT) | (end == END_STALLED))
+    t_end = out["t"]
+    near = (b.near_cp >= 0) & (t_end - b.near_since >= stall_w - 1e-9)
+    cp_of[late] = np.where(near[late], b.near_cp[late], -1)
+    to = np.flatnonzero(end == END_TIMEOUT)
+    outcome[to[near[to]]] = sw.STALLED  # by a critical point through the last window: the sweep's stall
+    rest = to[~near[to]]
+    if rest.size:
+        sub = sw._Batch(rest, b.x[rest], b.y[rest], b.th[rest], b.pv[rest], b.pw[rest], b.minc[rest], b.near_cp[rest],
+                        b.near_since[rest], b.tail_x[rest], b.tail_y[rest], b.tail_turn[rest], b.tail_path[rest])
+        tclass[rest] = sw.classify_timeouts(cfg, sub)
+    ended_by = np.array([""] * n, dtype=object)
+    ended_by[end == END_STALLED] = "stall watchdog"
+    for k in range(1, len(FAULTS)):
+        ended_by[(end == END_FAULT) & (out["fault"] == k)] = FAULTS[k]
+    if progress is not None:
+        progress(sw.Progress(float(t_end.max()) if n else 0.0, params.duration_s, 0,
+                             {k: int(np.count_nonzero(outcome == j)) for j, k in enumerate(sw.OUTCOMES)}))
+    g = cfg.goal
+    pe = np.hypot(out["x"] - g.x, out["y"] - g.y)
+    he = np.abs(np.degrees(sw.wrap(out["th"] - g.theta)))
+    return sw.SweepResult(starts, outcome, t_end, out["x"], out["y"], out["th"], pe, he, out["minc"], cp_of, cps,
+                          tclass, params, stall_r, stall_w, time.perf_counter() - wall0, steps,
+                          seeds=seeds, ended_by=ended_by, refused=out["refused"])
+
+
+__all__ = ["hardware_result", "run_hardware_sweep", "hardware_plant", "start_seeds", "unsupported", "FAULTS"]

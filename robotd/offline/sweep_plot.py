@@ -8,11 +8,11 @@ from matplotlib.figure import Figure
 
 from robotd.control.world import Pose, World
 from robotd.offline.plotting import draw_world, plt
-from robotd.offline.sweep import ARRIVED, COLLIDED, OUTCOMES, STALLED, TIMEOUT, SweepResult
+from robotd.offline.sweep import ARRIVED, COLLIDED, FAULTED, OUTCOMES, STALLED, TIMEOUT, SweepResult
 
 # a failure at any heading marks the position; the worst class wins
-SEVERITY = {ARRIVED: 0, TIMEOUT: 1, STALLED: 2, COLLIDED: 3}
-FAIL_STYLE = {COLLIDED: ("x", "red"), STALLED: ("^", "magenta"), TIMEOUT: ("s", "black")}
+SEVERITY = {ARRIVED: 0, TIMEOUT: 1, STALLED: 2, FAULTED: 3, COLLIDED: 4}
+FAIL_STYLE = {COLLIDED: ("x", "red"), FAULTED: ("v", "orange"), STALLED: ("^", "magenta"), TIMEOUT: ("s", "black")}
 CP_STYLE = {"minimum": ("*", "red", "spurious minimum of φ"), "saddle": ("P", "darkorange", "saddle of φ"),
             "maximum": ("D", "blue", "maximum of φ"), "degenerate": ("D", "gray", "degenerate critical point")}
 
