@@ -2,7 +2,10 @@
 class — on lab-s3, paper-s1, sim.yaml and a 10-obstacle world from worldgen, each with the
 shipped limits and a tenth of the starts within 2 cm of a boundary on purpose.
 
-    python bench/bench_walls.py [--starts 20000] [--json]
+    python bench/bench_walls.py [--starts 20000] [--plant ideal|hardware] [--configs lab-s3,...] [--json]
+
+``--plant hardware``: the same on `robotd sim --plant hardware`'s plant (robotd/offline/sweep_hardware.py),
+each start seeded as `robotd sim --seed` (its rerun line says which).
 """
 
 from __future__ import annotations
@@ -50,16 +53,16 @@ def worldgen_config(tmp: Path, n: int = 10, seed: int = 1) -> Path:
     return p
 
 
-def sweep(config: Path, n: int, duration: float | None = None) -> dict:
+def sweep(config: Path, n: int, duration: float | None = None, plant: str = "ideal") -> dict:
     cfg = loader.load(config)
     wall = int(round(0.1 * n))
     starts = make_starts(cfg.world, n=n - wall, seed=cfg.sim.seed, near_wall=wall)
     t0 = time.perf_counter()
     res = run_sweep(cfg, starts, SweepParams(dt=cfg.sim.dt, duration_s=duration or cfg.sim.duration_s,
-                                             limits=cfg.limits))
+                                             limits=cfg.limits, plant=plant))
     s = summary(res, str(config))
     c = s["counts"]
-    return {"config": config.name, "starts": n, "duration_s": duration or cfg.sim.duration_s,
+    return {"config": config.name, "plant": plant, "starts": n, "duration_s": duration or cfg.sim.duration_s,
             "counts": c, "arrived_pct": 100.0 * c["arrived"] / n, "timeouts": s["timeouts"],
             "min_clearance_m": s["min_clearance_m"]["min"], "arrival_p50_s": (s["arrival_time_s"] or {}).get("p50"),
             "non_arrivals": [f"{w['outcome']} {w['why'] or ''} {w['rerun']}" for w in s["non_arrivals"][:30]],
@@ -69,18 +72,28 @@ def sweep(config: Path, n: int, duration: float | None = None) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--starts", type=int, default=20000)
+    ap.add_argument("--plant", choices=("ideal", "hardware"), default="ideal")
+    ap.add_argument("--configs", default="lab-s3,paper-s1,paper-s1@20,sim,gen10",
+                    help="which of the runs (name, or name@duration)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    with open("/proc/loadavg") as fh:
+        print(f"load average at start: {fh.read().split()[:3]} (2 cores, shared)", file=sys.stderr)
     out = []
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [(ROOT / "configs" / "lab-s3.yaml", None), (ROOT / "configs" / "paper-s1.yaml", None),
-                (ROOT / "configs" / "paper-s1.yaml", 20.0), (ROOT / "configs" / "sim.yaml", None),
-                (worldgen_config(Path(tmp)), None)]
+        paths = {"lab-s3": ROOT / "configs" / "lab-s3.yaml", "paper-s1": ROOT / "configs" / "paper-s1.yaml",
+                 "sim": ROOT / "configs" / "sim.yaml"}
+        runs = []
+        for name in a.configs.split(","):
+            base, _, dur = name.partition("@")
+            path = worldgen_config(Path(tmp)) if base == "gen10" else paths[base]
+            runs.append((path, float(dur) if dur else None))
         for config, duration in runs:
-            r = sweep(config, a.starts, duration)
+            r = sweep(config, a.starts, duration, a.plant)
             out.append(r)
             if not a.json:
-                print(f"{r['config']:14s} {r['duration_s']:4g} s: {r['counts']}  arrived {r['arrived_pct']:.2f} %  "
+                print(f"{r['config']:14s} {r['plant']:8s} {r['duration_s']:4g} s: {r['counts']}  "
+                      f"arrived {r['arrived_pct']:.2f} %  "
                       f"timeouts {({k: v for k, v in r['timeouts'].items() if v})}  min clearance "
                       f"{r['min_clearance_m'] * 1000:.2f} mm  ({r['wall_s']:.0f} s wall)", flush=True)
     if a.json:
