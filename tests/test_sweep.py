@@ -22,6 +22,9 @@ from robotd.offline.sweep import OUTCOMES, SIM_REASON, SweepParams, run_sweep
 from robotd.offline.sweep_starts import make_starts
 from robotd.offline.worldgen import random_free_pose, random_sphere_world
 from robotd.plant.unicycle import unicycle_step
+from robotd.runtime.adapters import PoseSample
+from robotd.runtime.monitors.base import Tick
+from robotd.runtime.monitors.last_line import LastLine
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -43,9 +46,11 @@ def ten_obstacle_config():
 def scalar_run(cfg, start: Pose, limits, cps, stall_r: float, stall_w: float) -> dict:
     """The reference: `simulate`'s loop from the scalar pieces, with the limits applied as the
     daemon's loop applies them (previous command = the last limited one), and the stall rule
-    read off the trajectory's last ``stall_w`` seconds."""
+    read off the trajectory's last ``stall_w`` seconds; the last line judges each limited command
+    (a refused one holds the wheels: 0 is sent), as in `robotd sim`."""
     ctl = cfg.make_controller()
     world = cfg.world
+    last = LastLine(world, limits.accel_max, 1.0 / cfg.loop.rate_hz, cfg.motion.lag_s) if limits else None
     x, y, th = start.x, start.y, start.theta
     prev = (0.0, 0.0)
     steps = int(round(DURATION / DT))
@@ -62,6 +67,8 @@ def scalar_run(cfg, start: Pose, limits, cps, stall_r: float, stall_w: float) ->
         v, w = cmd.v, cmd.omega
         if limits is not None:
             v, w = limits.apply(v, w, *prev, DT)
+            if last.command(Tick(t, t, PoseSample(t, x, y, th), prev), v, w) is not None:
+                v = w = 0.0
         prev = (v, w)
         x, y, th = unicycle_step(x, y, th, v, w, DT)
         if (i + 1) * DT >= DURATION - stall_w - 1e-9:

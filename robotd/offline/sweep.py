@@ -31,6 +31,7 @@ from robotd.offline.check import CriticalPoint, critical_points
 from robotd.offline.sweep_clearance import BatchClearance
 from robotd.offline.sweep_plant import make_plant
 from robotd.offline.sweep_starts import Starts
+from robotd.runtime.monitors.batch_last_line import BatchLastLine
 
 OUTCOMES = ("arrived", "collided", "stalled", "timeout", "faulted")
 ARRIVED, COLLIDED, STALLED, TIMEOUT, FAULTED = range(5)  # faulted: a monitor ended it (hardware plant)
@@ -140,6 +141,10 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
     env = BatchEnvelope(clearance, lim, cfg.envelope_params()) if lim is not None else None
     ctl = BatchController(BatchField(cfg.reference_field()), cfg.controller, env)
     plant = make_plant(params.plant, cfg)
+    # the last line judges every limited command, as in `robotd sim` and the daemon (the speed-earned
+    # cap has nothing to do on the ideal plant: `robotd sim` turns it off there, the drive obeys)
+    last = (BatchLastLine(clearance, len(starts), lim.accel_max, 1.0 / cfg.loop.rate_hz, cfg.motion.lag_s, dt)
+            if lim is not None else None)
     cps = spurious_critical_points(cfg) if cps is None else cps
     stall_r, stall_w = stall_defaults(cfg, params)
     cpx = np.array([c.x for c in cps]).reshape(-1, 1)
@@ -165,6 +170,8 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
         b.keep(keep)
         ctl.keep(keep)
         plant.keep(keep)
+        if last is not None:
+            last.keep(keep)
         return keep
 
     steps = int(round(params.duration_s / dt))
@@ -187,6 +194,9 @@ def run_sweep(cfg: Config, starts: Starts, params: SweepParams,
             break
         if lim is not None:
             v, w = apply_limits(lim, v, w, b.pv, b.pw, dt)
+            refused = last.command(np.arange(v.size), np.full(v.size, t), b.x, b.y, b.th, v, w)
+            if refused.any():  # held this tick: the wheels get 0, and 0 is what was sent
+                v, w = np.where(refused, 0.0, v), np.where(refused, 0.0, w)
             b.pv, b.pw = v, w
         if i == track_from:
             b.tail_x, b.tail_y = b.x.copy(), b.y.copy()
