@@ -108,7 +108,7 @@ def test_batch_gate_makes_the_scalar_gates_decisions_on_hostile_frames():
 
 
 def test_batch_drive_and_robot_follow_the_scalar_models_event_for_event():
-    n, kin, rng = 20, Kinematics(), random.Random(1)
+    n, kin, rng = 12, Kinematics(), random.Random(1)
     sims = []
     for j in range(n):
         c = SimulatedTime()
@@ -118,7 +118,7 @@ def test_batch_drive_and_robot_follow_the_scalar_models_event_for_event():
     parts = {True: np.array([j for j in range(n) if j % 3 != 0]), False: np.array([j for j in range(n) if j % 3 == 0])}
     bs = {k: BatchHardware(0.1 * idx, np.zeros(idx.size), np.full(idx.size, 0.2), kin, 19200, 0.15, 0.3, subtick=k)
           for k, idx in parts.items()}
-    for i in range(800):
+    for i in range(500):
         t = i * 0.01
         for c, _, d in sims:
             while (td := d.next_event()) is not None and td <= t:

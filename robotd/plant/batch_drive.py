@@ -60,23 +60,30 @@ class BatchHardware:
     def advance(self, idx: np.ndarray) -> None:
         """Integrate the robots ``idx`` up to their clocks (SimRobot._integrate, without latency)."""
         live = idx[self.rt[idx] < self.clock[idx]]
-        keep_slip = 1.0 - self.slip
+        while live.size == self.x.size and live.size:  # everyone: whole arrays, no gathering
+            dt = np.minimum(SUBSTEP, self.clock - self.rt)
+            self._substep(slice(None), dt)
+            self.rt = self.rt + dt
+            live = np.flatnonzero(self.rt < self.clock)
         while live.size:
-            rt = self.rt[live]
-            dt = np.minimum(SUBSTEP, self.clock[live] - rt)
-            v, w = self.av[live], self.aw[live]
-            if self.lag_s > 0:
-                k = 1.0 - np.exp(-dt / self.lag_s)
-                v = v + k * (self.cv[live] - v)
-                w = w + k * (self.cw[live] - w)
-            else:
-                v, w = self.cv[live], self.cw[live]
-            self.av[live], self.aw[live] = v, w
-            self.x[live], self.y[live], self.th[live] = unicycle_step(self.x[live], self.y[live], self.th[live],
-                                                                      v, w * keep_slip, dt)
-            rt = rt + dt
+            dt = np.minimum(SUBSTEP, self.clock[live] - self.rt[live])
+            self._substep(live, dt)
+            rt = self.rt[live] + dt
             self.rt[live] = rt
             live = live[rt < self.clock[live]]
+
+    def _substep(self, live: np.ndarray | slice, dt: np.ndarray) -> None:
+        """One substep of the robots ``live``: the lag, then the unicycle with the turn rate slipped."""
+        v, w = self.av[live], self.aw[live]
+        if self.lag_s > 0:
+            k = 1.0 - np.exp(-dt / self.lag_s)
+            v = v + k * (self.cv[live] - v)
+            w = w + k * (self.cw[live] - w)
+        else:
+            v, w = self.cv[live], self.cw[live]
+        self.av[live], self.aw[live] = v, w
+        self.x[live], self.y[live], self.th[live] = unicycle_step(self.x[live], self.y[live], self.th[live],
+                                                                  v, w * (1.0 - self.slip), dt)
 
     # --- the drive -------------------------------------------------------------------------
     def _channels(self, idx: np.ndarray, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
