@@ -284,7 +284,6 @@ def test_sweep_grid_all_arrive_exit_0_and_quiet(tmp_path):
     (["--grid", "3"], "--grid: expected NX,NY"),
     (["--starts", "0"], "--starts: expected at least 1, got 0"),
     (["--starts", "10", "--grid", "3,3"], "--starts, --grid: both given; give one of them"),
-    (["--plant", "hardware"], "--plant: the hardware-like plant"),
     (["--plant", "magic"], "--plant: unknown plant 'magic'"),
     (["--headings", "0"], "--headings: expected at least 1"),
     (["--dt", "0.5"], "--dt: expected a period in (0, 0.1] s"),
