@@ -18,6 +18,7 @@ import yaml
 
 from robotd.config.paths import input_file_problem, output_dir_problem
 from robotd.config.plant import PlantParams, parse_plant
+from robotd.config.room import RoomConfig, parse_room, room_problems
 from robotd.config.schema import ConfigError, MultiConfigError, Node, problems_of
 from robotd.control.controller import Controller, ControllerParams
 from robotd.control.envelope import Envelope, EnvelopeParams
@@ -123,6 +124,7 @@ class Config:
     plant: PlantParams = field(default_factory=PlantParams)  # the simulated robot of `sim` and `demo`
     ros2: Ros2Settings | None = None  # the top-level `ros2` section: the ROS 2 graph robotd joins (docs/ros2.md)
     frozen: FrozenParams = field(default_factory=FrozenParams)  # the frozen-pose-stream monitor (#25)
+    room: RoomConfig | None = None  # the `room` section: the other robots of the room (#29); None = alone
 
     def adapter_node(self, which: str) -> Node:
         """A fresh reader over the ``pose_source`` or ``drive`` section, for the adapter to consume."""
@@ -482,6 +484,7 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
             errors.append(("telemetry.log_dir", dproblem))
     plant = parse_plant(top.section("plant"))
     ros2 = _ros2(top.section("ros2"), path, robot_id)  # defaults when absent: node robotd_<id>, loopback router
+    room = parse_room(top.section("room"), path, robot_id, radius, load_data) if top.has("room") else None
     adapters = {}
     for name, default in (("pose_source", "sim"), ("drive", "mock")):
         n = top.section(name)
@@ -496,12 +499,14 @@ def _parse(data: Any, path: str, errors: list[tuple[str, str]]) -> Config | None
     if start is not None:
         points["start"] = start
     probs = world.problems(points)
+    if room is not None:
+        probs += room_problems(room, world, robot_id, goal, start)
     if probs:
         raise ConfigError(*probs[0]) if len(probs) == 1 else MultiConfigError(probs)
     lam = resolve_lambda(world, goal, kappa, lam_setting, rho0)
     return Config(path, data, robot_id, world, goal, start, kappa, a, lam, rho0, params, sim, limits, loop,
                   adapters["pose_source"], adapters["drive"], gate, lam_setting, telemetry, dilation,
-                  dilation_radius, motion, plant, ros2, frozen)
+                  dilation_radius, motion, plant, ros2, frozen, room)
 
 
 def _foxglove_listen(tn) -> str | None:  # noqa: ANN001 — the telemetry Node

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import collections
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from robotd.control.angles import wrap
 from robotd.control.envelope import Envelope
 from robotd.control.field import FieldSample, ReferenceField, switch
+from robotd.control.peers import PassRule, PeerDisc, clearance_with_peers, field_discs, with_peers
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,13 +165,32 @@ class Controller:
         self.guard: ReverseGuard | None = None
         self.arrival = ArrivalRule(params)
         self._omega = 0.0  # last commanded turn rate (the arrival rule predicts the rest heading)
+        # a room (robotd/control/peers.py): this robot's id for the priority rule, and the pass rule
+        self.room_id = ""
+        self.pass_rule: PassRule | None = None
 
-    def in_reverse_region(self, qx: float, qy: float, phi: float | None = None) -> bool:
+    def in_room(self, robot_id: str, rule: PassRule | None) -> Controller:
+        """Set the robot's id (the priority rule) and the pass rule used with ``compute(…, peers=…)``."""
+        self.room_id, self.pass_rule = robot_id, rule
+        return self
+
+    def peer_field(self, x: float, y: float, peers: Sequence[PeerDisc]) -> ReferenceField:
+        """This tick's field: the static world's with the peers' discs (pass rule applied, cut to
+        hold neither the robot nor its goal) as further obstacles."""
+        f = self.field
+        discs = field_discs(x, y, f.gx, f.gy, self.room_id, peers, self.pass_rule)
+        if not discs:
+            return f
+        return ReferenceField(with_peers(f.potential, discs), (f.gx, f.gy, f.gtheta), f.a, f.dilation,
+                              f.dilation_radius)
+
+    def in_reverse_region(self, qx: float, qy: float, phi: float | None = None,
+                          field: ReferenceField | None = None) -> bool:
         """R = { q : x · s_d(q; a′) > ε } in the goal frame."""
         if qx <= 0.0:
             return False
         if phi is None:
-            phi = self.field.phi_g(qx, qy)
+            phi = (field or self.field).phi_g(qx, qy)
         return qx * switch(phi, self.p.a_prime) > self.p.epsilon
 
     def reset(self) -> None:
@@ -177,9 +198,15 @@ class Controller:
         self.arrival.reset()
         self._omega = 0.0
 
-    def compute(self, x: float, y: float, theta: float, t: float) -> Command:
+    def compute(self, x: float, y: float, theta: float, t: float,
+                peers: Sequence[PeerDisc] | None = None) -> Command:
+        """``peers``: the other robots' discs this tick (``discs_from_states``): obstacles of the
+        field (``peer_field``) and, uncut, boundaries of the braking envelope's clearance."""
         p = self.p
-        f = self.field
+        f = self.field if not peers else self.peer_field(x, y, peers)
+        clear = None
+        if peers and self.envelope is not None:
+            clear = clearance_with_peers(self.envelope.clearance, peers)
         qx, qy = f.to_goal(x, y)
         th = wrap(theta - f.gtheta)
         r = math.hypot(qx, qy)
@@ -189,14 +216,14 @@ class Controller:
         if self.arrival.final:
             v, w, ref = final_approach(qx, qy, th, p)
             if self.envelope is not None:
-                v = self.envelope.limit(x, y, theta, v)
+                v = self.envelope.limit(x, y, theta, v, clear)
             self._omega = w
             return Command(v, w, self.guard.sigma if self.guard else 1, ref, wrap(th - ref), False, None)
 
         smp = f.sample(qx, qy)
         sigma = 1
         if p.hybrid:
-            inside = self.in_reverse_region(qx, qy, smp.phi)
+            inside = self.in_reverse_region(qx, qy, smp.phi, f)
             if self.guard is None:
                 self.guard = ReverseGuard(p.delta_s, inside)
             sigma = self.guard.update(t, inside)
@@ -219,6 +246,6 @@ class Controller:
             v *= k
             omega *= k
         if self.envelope is not None:
-            v = self.envelope.limit(x, y, theta, v)
+            v = self.envelope.limit(x, y, theta, v, clear)
         self._omega = omega
         return Command(v, omega, sigma, theta_d, err, False, smp)

@@ -87,16 +87,19 @@ class Envelope:
         self.reach = stop_distance(limits.v_max, self.p.reaction_s, self.a) + self.p.margin_m + 1e-3
         self.capped = 0  # commands the envelope slowed (for the summary)
 
-    def limit(self, x: float, y: float, theta: float, v: float) -> float:
+    def limit(self, x: float, y: float, theta: float, v: float,
+              clearance: Callable[[float, float], float] | None = None) -> float:
+        """``clearance``: this tick's, if not the world's (the peers' discs added, robotd/control/peers.py)."""
         if v == 0.0:
             return v
         p = self.p
-        c = self.clearance(x, y)
+        clearance = clearance or self.clearance
+        c = clearance(x, y)
         # d ≥ c: where even the clearance in every direction leaves room to stop, nothing to trace
         if c >= self.reach or cap_speed(c, p.reaction_s, self.a, p.margin_m) >= abs(v):
             return v
         sgn = 1.0 if v > 0.0 else -1.0
-        d = trace(self.clearance, x, y, sgn * math.cos(theta), sgn * math.sin(theta), self.reach, p.trace_steps)
+        d = trace(clearance, x, y, sgn * math.cos(theta), sgn * math.sin(theta), self.reach, p.trace_steps)
         vmax = cap_speed(d, p.reaction_s, self.a, p.margin_m)
         if abs(v) <= vmax:
             return v
