@@ -66,6 +66,10 @@ def sim(
         plant_p = with_preset(cfg.raw.get("plant"), plant) if plant else cfg.plant
     except ConfigError as e:
         raise fail(str(e)) from None
+    from robotd.cli.offline_room import has_room_mission, sim_room
+
+    if has_room_mission(cfg):  # every robot of the room together (issue #29)
+        sim_room(cfg, config, out_dir, plot, dpi, plant_p, plant or plant_p.model, as_json)
     ctl = cfg.make_controller()
     out_dir.mkdir(parents=True, exist_ok=True)
     base = out_dir / f"sim-{cfg.robot_id}-{stamp()}"
