@@ -95,7 +95,11 @@ def star_derivs(P: StarWorldPotential, x: np.ndarray, y: np.ndarray) -> Derivs:
 
 
 def potential_derivs(P, x: np.ndarray, y: np.ndarray) -> Derivs:
-    """Batch derivatives of any potential robotd builds (``World.potential``)."""
+    """Batch derivatives of any potential robotd builds (``World.potential``), or of one that
+    brings its own (``batch_derivs``: the room sweep's, with per-row goals and peers)."""
+    own = getattr(P, "batch_derivs", None)
+    if own is not None:
+        return own(x, y)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if isinstance(P, SphereWorldPotential):
             return sphere_derivs(P, x, y)
