@@ -356,6 +356,10 @@ def sweep(
     plot: Annotated[bool, typer.Option(help="Write the PNG figure.")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
     as_json: JsonOpt = False,
+    room: Annotated[int | None, typer.Option(
+        help="N robots sharing the room (2-8): random N-robot swaps instead of single starts (docs/sweep.md).",
+        show_default=False)] = None,
+    sets: Annotated[int, typer.Option(help="With --room: how many random start/goal sets.")] = 500,
 ) -> None:
     """Simulate many starts of the configured world at once and classify each one: the
     basin of attraction of the goal.
@@ -385,6 +389,10 @@ def sweep(
         raise fail(f"--dt: expected a period in (0, 0.1] s, got {dt:g}; e.g. --dt 0.01")
     if round(duration / dt) < 1:
         raise fail(f"--duration: {duration:g} s is shorter than one period of {dt:g} s; give a longer one")
+    if room is not None:  # several robots in one room (issue #29)
+        from robotd.cli.sweep_room import sweep_room
+
+        sweep_room(cfg, config, room, sets, plant, duration, dt, seed, limits, out_dir, quiet, as_json)
     from robotd.offline.sweep import SweepParams, run_sweep
     from robotd.offline.sweep_plant import make_plant
     from robotd.offline.sweep_starts import make_starts

@@ -14,7 +14,7 @@ import numpy as np
 
 from robotd.control.batch_jet import BatchJet
 from robotd.control.navigation import SphereWorldPotential
-from robotd.control.peers import PassRule
+from robotd.control.peers import NEAR_GOAL_M, PassRule
 
 Arr = np.ndarray
 
@@ -24,6 +24,18 @@ def batch_field_discs(x: Arr, y: Arr, gx: Arr, gy: Arr, cx: Arr, cy: Arr, r: Arr
     """``field_discs`` for every row: (cx, cy, r, mask) of the discs the field uses."""
     X, Y, GX, GY = x[:, None], y[:, None], gx[:, None], gy[:, None]
     ocx, ocy, orr = cx, cy, r
+    dg = np.hypot(GX - cx, GY - cy)
+    covered = dg < r + gap_m  # the goal under the peer (see field_discs)
+    on_goal = covered & (np.hypot(X - cx, Y - cy) >= r + NEAR_GOAL_M)  # left out of the field
+    moved = covered & ~on_goal  # moved off the goal
+    if moved.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            big = dg > 1e-9
+            ux = np.where(big, (cx - GX) / dg, 1.0)
+            uy = np.where(big, (cy - GY) / dg, 0.0)
+        cx = np.where(moved, GX + ux * (r + gap_m), cx)
+        cy = np.where(moved, GY + uy * (r + gap_m), cy)
+        ocx, ocy = cx, cy
     with np.errstate(divide="ignore", invalid="ignore"):
         if rule is not None:
             dx, dy = cx - X, cy - Y
@@ -44,8 +56,8 @@ def batch_field_discs(x: Arr, y: Arr, gx: Arr, gy: Arr, cx: Arr, cy: Arr, r: Arr
                 ocx, ocy, orr = np.where(take, ccx, ocx), np.where(take, ccy, ocy), np.where(take, rr, orr)
                 open_ &= ~fits
                 s, grow = 0.5 * s, 0.5 * grow
-        lim = np.minimum(np.hypot(X - ocx, Y - ocy), np.hypot(GX - ocx, GY - ocy)) - gap_m
-    mask = lim > 0.0
+        lim = np.hypot(X - ocx, Y - ocy) - gap_m
+    mask = (lim > 0.0) & ~on_goal
     return ocx, ocy, np.where(orr <= lim, orr, lim), mask
 
 

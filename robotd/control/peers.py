@@ -110,6 +110,9 @@ def clearance_with_peers(clearance: Callable[[float, float], float],
     return clear
 
 
+NEAR_GOAL_M = 0.3  # a peer standing on the goal is left out of the field until the robot is this near its circle
+
+
 # --- the priority / pass rule ------------------------------------------------------------------
 
 @dataclass(frozen=True, slots=True)
@@ -166,18 +169,29 @@ def pass_disc(x: float, y: float, gx: float, gy: float, disc: PeerDisc, yields: 
 
 def field_discs(x: float, y: float, gx: float, gy: float, self_id: str, discs: Sequence[PeerDisc],
                 rule: PassRule | None, gap_m: float = 0.02) -> list[PeerDisc]:
-    """The discs the *field* uses this tick: the pass rule applied, then each cut so that it holds
-    neither the robot nor its goal (the field is undefined inside a disc). A swap puts each goal
-    where a peer stands: the cut disc lets the field aim at the goal while the peer leaves it, and
-    the braking envelope, which sees the true discs (:func:`clearance_with_peers`), keeps the
-    robots apart meanwhile."""
+    """The discs the *field* uses this tick: the pass rule applied, then each cut so that it does
+    not hold the robot (the field is undefined inside a disc). A peer standing on the robot's goal
+    (a swap starts so) is left out of the field: the field aims at the goal while the peer leaves
+    it, and the braking envelope, which sees the true discs (:func:`clearance_with_peers`), stops
+    the robot at the peer's circle meanwhile — until the robot comes within NEAR_GOAL_M of that
+    circle: then the disc is moved off the goal (just) and kept, so that two robots each standing
+    before the other's goal pass round each other by the pass rule instead of waiting face to face.
+    (A disc cut to exclude the goal would put a tiny obstacle by the goal, where β must not vanish:
+    φ → 1 around the goal.)"""
     out = []
     for d in discs:
+        dg = math.hypot(gx - d.x, gy - d.y)
+        if dg < d.radius + gap_m:  # the goal is under the peer
+            if math.hypot(x - d.x, y - d.y) >= d.radius + NEAR_GOAL_M:
+                continue  # far yet: aim at the goal; the envelope stops the robot at the disc
+            # close: the peer stays an obstacle, moved off the goal, so that the two pass round each other
+            ux, uy = ((d.x - gx) / dg, (d.y - gy) / dg) if dg > 1e-9 else (1.0, 0.0)
+            d = PeerDisc(gx + ux * (d.radius + gap_m), gy + uy * (d.radius + gap_m), d.radius, d.id)
         if rule is not None:
             d = pass_disc(x, y, gx, gy, d, not has_priority(self_id, d.id), rule)
-        lim = min(math.hypot(x - d.x, y - d.y), math.hypot(gx - d.x, gy - d.y)) - gap_m
+        lim = math.hypot(x - d.x, y - d.y) - gap_m
         if lim <= 0.0:
-            continue  # the robot (or its goal) is at the peer's centre: no disc can exclude it
+            continue  # the robot is at the peer's centre: no disc can exclude it
         out.append(d if d.radius <= lim else PeerDisc(d.x, d.y, lim, d.id))
     return out
 
