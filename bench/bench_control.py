@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import math
 import random
 import statistics
 import time
@@ -85,6 +86,39 @@ def main() -> None:
         print(f"{name:16s} exact: median {m:6.1f} µs  p99 {p99:6.1f} µs | naive FD Jacobian: "
               f"median {nm:6.1f} µs  p99 {np99:6.1f} µs | naive/exact {nm / m:4.2f}× | "
               f"dilated μ={mu:g} r_c={rc:g}: median {dm:6.1f} µs  p99 {dp99:6.1f} µs  (n={args.n})")
+    room_peers(s3, rng, args.n)
+
+
+def room_peers(cfg, rng: random.Random, n: int) -> None:  # noqa: ANN001 — a Config
+    """The S3 tick with 4 peers (issue #29): the whole controller — pass rule, the field with the
+    peers' discs, the braking envelope's clearance with them — as the daemon calls it per tick."""
+    from robotd.control.peers import PassRule, PeerDisc
+
+    world = cfg.world
+    for k in (0, 4):
+        ctl = cfg.make_controller().in_room("r1", PassRule())
+        cases = []
+        while len(cases) < 500:
+            p = random_free_pose(rng, world, 0.03)
+            discs = []
+            while len(discs) < k:
+                q = random_free_pose(rng, world, 0.03)
+                if math.hypot(q.x - p.x, q.y - p.y) > 0.45 and math.hypot(q.x - cfg.goal.x, q.y - cfg.goal.y) > 0.4:
+                    discs.append(PeerDisc(q.x, q.y, 0.35, f"r{len(discs) + 2}"))
+            cases.append((p, discs))
+        out = []
+        gc.disable()
+        try:
+            for i in range(2000 + n):
+                p, discs = cases[i % len(cases)]
+                t0 = time.perf_counter_ns()
+                ctl.compute(p.x, p.y, p.theta, 0.0, peers=discs)
+                out.append((time.perf_counter_ns() - t0) / 1000.0)
+                ctl.reset()
+        finally:
+            gc.enable()
+        m, p99 = stats(out[2000:])
+        print(f"S3 + {k} peers     controller with envelope: median {m:6.1f} µs  p99 {p99:6.1f} µs  (n={n})")
 
 
 if __name__ == "__main__":

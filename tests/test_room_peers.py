@@ -142,3 +142,12 @@ def test_envelope_stops_short_of_a_peer_straight_ahead():
     cmd = c.compute(-1.0, 0.6, 0.0, 0.0, peers=[PeerDisc(-0.6, 0.6, 0.35, "r2")])
     free = c.compute(-1.0, 0.6, 0.0, 0.01)
     assert abs(cmd.v) < 0.2 and abs(free.v) > abs(cmd.v)
+
+
+@pytest.mark.parametrize("pt", [(-1.3, 0.2), (0.9, 0.3), (-0.5, -0.9), (1.5, -0.2), (0.6, 0.6)])
+def test_the_float_tick_path_equals_the_jet_formula(pt):
+    from robotd.control.jet import Jet
+
+    P = with_peers(LAB.world.potential(LAB.goal, LAB.kappa, LAB.lam, LAB.rho0), DISCS)
+    j = P._jet(*Jet.variables(*pt))
+    assert P.derivs(*pt) == pytest.approx((j.v, j.x, j.y, j.xx, j.xy, j.yy), rel=1e-9, abs=1e-12)

@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from robotd.control.jet import Jet
+from robotd.control.jet import Jet, compose
 from robotd.control.navigation import Derivs, Disk, SphereWorldPotential
 
 __all__ = [
@@ -237,12 +237,52 @@ def peer_phi_jet(X, Y, hx, hy, goal, kappa: float, room: Disk, obstacles: Sequen
     return gam * jet_pow(d, -1.0 / kappa)
 
 
+def _product(a: Derivs, b: Derivs) -> Derivs:
+    """(value, ∂x, ∂y, ∂xx, ∂xy, ∂yy) of a·b."""
+    av, ax, ay, axx, axy, ayy = a
+    bv, bx, by, bxx, bxy, byy = b
+    return (av * bv, ax * bv + av * bx, ay * bv + av * by, axx * bv + 2.0 * ax * bx + av * bxx,
+            axy * bv + ax * by + ay * bx + av * bxy, ayy * bv + 2.0 * ay * by + av * byy)
+
+
+def _chain(a: Derivs, f: float, d1: float, d2: float) -> Derivs:
+    """g(a) from g = f, g' = d1, g'' = d2 at a's value."""
+    _, x, y, xx, xy, yy = a
+    return (f, d1 * x, d1 * y, d2 * x * x + d1 * xx, d2 * x * y + d1 * xy, d2 * y * y + d1 * yy)
+
+
+def disc_product(x: float, y: float, discs: Sequence[tuple[float, float, float]],
+                 first: tuple[float, float, float] | None = None) -> Derivs:
+    """Π β_i with its derivatives at (x, y): β_i = |q − c_i|² − r_i² (and, with ``first``, the room
+    factor r² − |q − c|² in front), by the logarithmic derivative as in SphereWorldPotential.derivs."""
+    beta, sx, sy, txx, txy, tyy, u = 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if first is not None:
+        cx, cy, r = first
+        ex, ey = x - cx, y - cy
+        bi = r * r - (ex * ex + ey * ey)
+        beta = bi
+        ax, ay = -2.0 * ex / bi, -2.0 * ey / bi
+        sx, sy, txx, txy, tyy, u = ax, ay, ax * ax, ax * ay, ay * ay, -2.0 / bi
+    for cx, cy, r in discs:
+        ex, ey = x - cx, y - cy
+        bi = ex * ex + ey * ey - r * r
+        beta *= bi
+        ax, ay = 2.0 * ex / bi, 2.0 * ey / bi
+        sx += ax
+        sy += ay
+        txx += ax * ax
+        txy += ax * ay
+        tyy += ay * ay
+        u += 2.0 / bi
+    return (beta, beta * sx, beta * sy, beta * (sx * sx - txx + u), beta * (sx * sy - txy), beta * (sy * sy - tyy + u))
+
+
 class PeerPotential:
     """A star-world potential (``StarWorldPotential``) with peer discs: φ̃ of the module docstring,
     exact derivatives through jets. (A sphere world needs none of this: :func:`with_peers` adds
     the discs to its obstacle list, the same formula.)"""
 
-    __slots__ = ("base", "discs", "goal", "kappa", "_peers")
+    __slots__ = ("base", "discs", "goal", "kappa", "_peers", "_model_obs")
 
     def __init__(self, base, discs: Sequence[PeerDisc]):  # noqa: ANN001 — a StarWorldPotential
         self.base = base
@@ -250,6 +290,7 @@ class PeerPotential:
         self.goal = base.goal
         self.kappa = base.kappa
         self._peers = tuple((d.x, d.y, d.radius) for d in self.discs)
+        self._model_obs = tuple((o.x, o.y, o.r) for o in base.model.obstacles)
 
     def _jet(self, X: Jet, Y: Jet) -> Jet:
         b = self.base
@@ -257,13 +298,34 @@ class PeerPotential:
         return peer_phi_jet(X, Y, hx, hy, self.goal, self.kappa, b.model.room, b.model.obstacles, self._peers)
 
     def derivs(self, x: float, y: float) -> Derivs:
+        """φ̃'s derivatives in plain floats (the tick's path): γ∘h and β_model∘h composed with h's
+        jets, the peers' product by its logarithmic derivative, then D = γ^κ + β·B, φ̃ = γ·D^(−1/κ).
+        Equal to ``_jet`` (peer_phi_jet) to rounding (tests/test_room_peers.py)."""
+        nan = math.nan
+        b = self.base
+        k = self.kappa
         try:
             X, Y = Jet.variables(x, y)
-            j = self._jet(X, Y)
+            hx, hy = b.h(X, Y)
+            u, v = hx.v, hy.v
+            gx0, gy0 = self.goal
+            du, dv = u - gx0, v - gy0
+            gam = compose((du * du + dv * dv, 2.0 * du, 2.0 * dv, 2.0, 0.0, 2.0), hx, hy)
+            rm = b.model.room
+            bm = compose(disc_product(u, v, self._model_obs, first=(rm.x, rm.y, rm.r)), hx, hy)
+            tot = _product((bm.v, bm.x, bm.y, bm.xx, bm.xy, bm.yy), disc_product(x, y, self._peers))
+            g = gam.v
+            G = (g, gam.x, gam.y, gam.xx, gam.xy, gam.yy)
+            gk = _chain(G, g**k, k * g ** (k - 1.0), k * (k - 1.0) * g ** (k - 2.0) if g > 0.0 else 0.0)
+            D = tuple(p + q for p, q in zip(gk, tot))
+            d = D[0]
+            if not d > 0.0:
+                return (nan, nan, nan, nan, nan, nan)
+            w = _chain(D, d ** (-1.0 / k), (-1.0 / k) * d ** (-1.0 / k - 1.0),
+                       (-1.0 / k) * (-1.0 / k - 1.0) * d ** (-1.0 / k - 2.0))
+            return _product(G, w)
         except (ZeroDivisionError, ValueError):
-            nan = math.nan
             return (nan, nan, nan, nan, nan, nan)
-        return (j.v, j.x, j.y, j.xx, j.xy, j.yy)
 
     def value(self, x: float, y: float) -> float:
         try:
