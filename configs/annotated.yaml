@@ -288,6 +288,18 @@ plant:                # the simulated robot of `robotd sim` and `robotd demo` (d
   spikes: false       # (true) Fig. 9 outliers: 10 frames at start-up, then 0.5 % of frames
   # seed: 0           # noise and spikes; default sim.seed
 
+# room:               # several robots in one room (docs/math.md §9); absent: this robot is alone
+#   peers:            # the other robots: id and footprint radius (their start/goal: for `robotd sim`)
+#     - {id: r2, radius_m: 0.15, start: {x: 1.3, y: 0.7, theta_deg: 180}, goal: {x: -1.3, y: 0.7, theta_deg: 180}}
+#   # file: room.yaml # instead of peers: a file every daemon reads, `robots:` with every robot (this one too)
+#   margin_m: 0.05    # a peer's disc radius = own radius + the peer's + this (+ the stale margin)
+#   peer_timeout_s: 0.3  # no pose for this long: the peer is stale
+#   stale_growth: {speed_floor_mps: 0.2, cap_m: 1.0}  # stale margin = min(cap_m, age × max(speed, floor))
+#   unknown_peer: hold   # a peer never heard: hold the mission until heard, or refuse it
+#   separation_hold_m: 0.1  # the separation monitor holds the wheels below this (distance − footprints)
+#   priority: id      # of two robots the one whose id sorts first has priority; the other yields
+#   pass: {keep_right_m: 0.25, yield_m: 0.1}  # the pass rule (docs/math.md §9.4)
+
 sim:                  # `robotd sim`
   dt: 0.01            # s, control period (zero-order hold, exact unicycle integration; 1e-4..0.1)
   duration_s: 20.0    # s, mission timeout in simulated time (≤ 3600; duration_s / dt ≤ 200,000 steps)
