@@ -17,7 +17,7 @@ room:
   margin_m: 0.05
   priority: id
 field:
-  kappa: 2.0
+  kappa: 3.0         # the room adds obstacles: Koditschek–Rimon need a larger κ (docs/math.md §9.2)
   a: 0.5
   lambda: auto
   rho0: auto

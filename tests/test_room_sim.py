@@ -17,10 +17,13 @@ from robotd.offline.sim_room import member_configs, simulate_room
 ROOM = yaml.safe_load(open("configs/lab-s3-room.yaml", encoding="utf-8"))
 
 
-def two_robot_swap(world: dict, a: tuple[float, float], b: tuple[float, float], **room) -> dict:
+def two_robot_swap(world: dict, a: tuple[float, float], b: tuple[float, float], kappa: float | None = None,
+                   **room) -> dict:
     """r1 from a to b, r2 from b to a, head-on (each facing the other)."""
     d = copy.deepcopy(ROOM)
     d["world"] = world
+    if kappa is not None:
+        d["field"]["kappa"] = kappa
     ang = math.degrees(math.atan2(b[1] - a[1], b[0] - a[0]))
     d["start"] = {"x": a[0], "y": a[1], "theta_deg": ang}
     d["goal"] = {"x": b[0], "y": b[1], "theta_deg": ang}
@@ -47,14 +50,17 @@ def test_three_robots_of_lab_s3_room_arrive_without_touching():
 def test_head_on_swap_in_a_corridor_like_room_passes_by_the_rule():
     # a 4 m × 1.5 m room: the robots (0.3 m across) must pass each other in it
     corridor = {"room": {"type": "superellipse", "center": [0.0, 0.0], "a": 2.0, "b": 0.75, "n": 2}}
-    res = run(two_robot_swap(corridor, (-1.3, 0.0), (1.3, 0.0)))
+    # κ = 2: the symmetric head-on meeting is a deadlock without the rule (next test); κ = 3, the
+    # room config's, happens to resolve this one on its own
+    res = run(two_robot_swap(corridor, (-1.3, 0.0), (1.3, 0.0), kappa=2.0))
     assert res.min_separation_m > 0.0
     assert res.all_arrived, res.summary()
 
 
 def test_without_the_pass_rule_the_head_on_swap_does_not_resolve():
     corridor = {"room": {"type": "superellipse", "center": [0.0, 0.0], "a": 2.0, "b": 0.75, "n": 2}}
-    res = run(two_robot_swap(corridor, (-1.3, 0.0), (1.3, 0.0), **{"pass": {"keep_right_m": 0, "yield_m": 0}}))
+    res = run(two_robot_swap(corridor, (-1.3, 0.0), (1.3, 0.0), kappa=2.0,
+                             **{"pass": {"keep_right_m": 0, "yield_m": 0}}))
     assert res.min_separation_m > 0.0  # safe either way
     # the rule is what makes them pass (this test fails if it is not needed): without it the two
     # meet at a symmetric saddle and the stall watchdog ends both — a deadlock, but not a wait forever
