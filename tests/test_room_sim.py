@@ -94,3 +94,31 @@ def test_cli_sim_on_a_room_writes_one_log_and_figure(tmp_path):
     with open(out["log"], "rb") as fh:
         topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
     assert {"robotd/r1/pose/raw", "robotd/r2/pose/raw", "robotd/r2/mission", "robotd/r1/cmd"} <= topics
+
+
+def test_a_peer_gone_silent_is_kept_out_of_at_its_last_pose_with_the_growing_margin():
+    # r2's poses stop reaching r1 at 4 s, mid-swap; r2 drives on (it still hears r1)
+    from robotd.control.peers import StaleGrowth
+
+    cfg = loader.parse(two_robot_swap(ROOM["world"], (-1.3, 0.7), (1.3, 0.7)), "t.yaml")
+    res = simulate_room(member_configs(cfg), silent={"r2": 4.0})
+    assert res.min_separation_m > 0.0  # never touched r2's true motion
+    r1, r2 = res.robots
+    tr1, tr2 = r1.trajectory, r2.trajectory
+    k = next(i for i, t in enumerate(tr2.t) if t > 4.0) - 1  # r2's last pose heard (a tick old)
+    fx, fy = tr2.x[k - 1], tr2.y[k - 1]
+    g = StaleGrowth()
+    speed = math.hypot(tr2.x[k - 1] - tr2.x[k - 11], tr2.y[k - 1] - tr2.y[k - 11]) / (tr2.t[k - 1] - tr2.t[k - 11])
+    prev = math.hypot(tr1.x[k] - fx, tr1.y[k] - fy)
+    late = []
+    for i in range(k + 1, len(tr1.t)):
+        radius = 0.35 + g.margin(tr1.t[i] - tr2.t[k - 1], speed)
+        d = math.hypot(tr1.x[i] - fx, tr1.y[i] - fy)
+        # never into where r2 may be: outside the grown disc, or (engulfed by its growth) not nearer
+        assert d >= min(radius, prev) - 2e-3, (tr1.t[i], d, radius, prev)
+        if radius >= 0.35 + g.cap_m:
+            late.append(d)
+        prev = d
+    # r1 went round the grown disc (the long way, under the table) and still arrived: the disc,
+    # grown to its cap, lay across its way, so the check above was not vacuous
+    assert r1.arrived and late and min(late) < 0.35 + g.cap_m + 0.3

@@ -108,6 +108,7 @@ class Member:
     cfg: Config
     plant: PlantParams
     tel: StageTelemetry | None = None  # this robot's stages in the room's one MCAP
+    silent_after: float | None = None  # its poses stop reaching the others after this (a test's dead link)
     controller: Controller = field(init=False)
     traj: Trajectory = field(default_factory=Trajectory)
 
@@ -143,6 +144,7 @@ class Member:
         self.min_clear = cfg.world.clearance(s.x, s.y)
         self.recent: deque[tuple[float, float, float]] = deque()  # accepted poses of the last SPEED_S
         self.waited = 0.0  # time spent stalled with a peer in the way
+        self._said: PeerState | None = None  # the last state the others heard
         if self.tel is not None:
             self.tel.mission(0.0, 0.0, "running")
 
@@ -151,6 +153,12 @@ class Member:
         p = self.latest
         if p is None:
             return None
+        if self.silent_after is not None and p.t > self.silent_after:
+            return self._said  # the others keep its last pose; its disc grows with the age
+        self._said = self._state(p)
+        return self._said
+
+    def _state(self, p: PoseSample) -> PeerState:
         speed = 0.0
         if self.recent and p.t > self.recent[0][0]:
             t0, x0, y0 = self.recent[0]
@@ -286,11 +294,14 @@ class Member:
 
 
 def simulate_room(cfgs: list[Config], plant: PlantParams | None = None,
-                  telemetry: list[StageTelemetry] | None = None) -> RoomResult:
+                  telemetry: list[StageTelemetry] | None = None,
+                  silent: dict[str, float] | None = None) -> RoomResult:
     """Every robot of ``cfgs`` (``member_configs``) ticked together at the first config's rate
-    until each has ended; each robot's peers are the others' last accepted poses."""
+    until each has ended; each robot's peers are the others' last accepted poses. ``silent``: robot
+    id → time after which its poses no longer reach the others (it drives on)."""
     tels = telemetry or [None] * len(cfgs)
-    members = [Member(c, plant or c.plant, tel) for c, tel in zip(cfgs, tels)]
+    silent = silent or {}
+    members = [Member(c, plant or c.plant, tel, silent.get(c.robot_id)) for c, tel in zip(cfgs, tels)]
     dt, duration = cfgs[0].sim.dt, cfgs[0].sim.duration_s
     min_sep = math.inf
     steps = int(round(duration / dt))
