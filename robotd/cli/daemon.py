@@ -98,6 +98,8 @@ def serve(
         if cfg.telemetry.enabled:
             live.append(start_foxglove(s.bus.session, cfg.telemetry, cfg.robot_id,
                                        (lambda line: log("info", line, "foxglove")) if log.json else None))
+            if live[-1] is not None:  # its subscriptions are on the daemon's session (Bus.in_session)
+                s.bus.in_session.append(live[-1].watching)
         what = f"serving robotd/{cfg.robot_id}/mission/{{start,abort,status}}"
         if log.lines:  # a journal or a pipe: an event line with its level
             log("info", what, "serving")

@@ -85,10 +85,13 @@ def attach_telemetry(loop: ControlLoop, cfg: Config, say: Callable[[str], None] 
         if s.record:
             name = f"{cfg.robot_id}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
             rec = Recorder(session, f"{PREFIX}/{cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
-                           metadata=log_metadata(cfg)).start()
+                           metadata=log_metadata(cfg)).start(bus)
             loop.counters_extra = rec.counters
             loop.quiet = rec.quiet
+        bus.in_session = []  # nothing else subscribes on this session but a Foxglove bridge (Bus)
         fox = start_foxglove(session, s, cfg.robot_id, say)
+        if fox is not None:
+            bus.in_session.append(fox.watching)
         ros = ros2_stages(loop, cfg) if s.ros2 else None
     except BaseException:
         if fox is not None:

@@ -264,11 +264,12 @@ class Server:
         s = self.cfg.telemetry
         session = open_session(s)
         self.bus = Bus(session, self.cfg.robot_id)
+        self.bus.in_session = []  # a Foxglove bridge on this session adds itself (cli/daemon.py)
         rec = None
         if s.record:
             name = f"{self.cfg.robot_id}-serve-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.mcap"
             rec = Recorder(session, f"{PREFIX}/{self.cfg.robot_id}/**", Path(s.log_dir) / name, s.queue_size,
-                           metadata=runtime.log_metadata(self.cfg)).start()
+                           metadata=runtime.log_metadata(self.cfg)).start(self.bus)
             self.quiet = rec.quiet  # every mission's loop keeps the recorder off its ticks
         qbs = [session.declare_queryable(self.mission_key(op), partial(self._on_query, op))
                for op in ("start", "abort", "status")]

@@ -17,6 +17,7 @@ import json
 import socket
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -199,9 +200,12 @@ def key(robot_id: str, stream: str) -> str:
     return f"{PREFIX}/{robot_id}/{stream}"
 
 
+_WALL = struct.Struct("<q")
+
+
 def wall_attachment(t_wall: float) -> bytes:
     """The sender's wall-clock time (ns) travels as the sample's attachment: MCAP publish_time."""
-    return struct.pack("<q", int(t_wall * 1e9))
+    return _WALL.pack(int(t_wall * 1e9))
 
 
 def read_wall_attachment(att) -> int | None:  # noqa: ANN001 — a zenoh ZBytes or None
@@ -212,22 +216,56 @@ def read_wall_attachment(att) -> int | None:  # noqa: ANN001 — a zenoh ZBytes 
 
 
 class Bus:
-    """Publishes dicts as JSON under robotd/<robot_id>/<stream>."""
+    """Publishes dicts as JSON under robotd/<robot_id>/<stream>.
+
+    Each message is encoded once and goes (1) to the in-process consumers in :attr:`local` (the
+    daemon's MCAP recorder), (2) over the wire to other sessions only while one of them subscribes
+    to that key (Zenoh's matching status, read per message: the same routing tables ``put`` uses),
+    and (3) to subscribers of this very session, always — unless :attr:`in_session` lists what
+    decides it (the daemon: a Foxglove bridge with a client watching). A put costs the control
+    tick 5-20 µs of CPU even when nobody listens; most of the time nobody does (#27)."""
 
     def __init__(self, session: zenoh.Session, robot_id: str):
         self.session = session
         self.robot_id = robot_id
-        self._pubs: dict[str, Any] = {}
+        self._pubs: dict[str, tuple[str, Any, Any]] = {}
         self.published = 0
+        # In-process consumers of every publication, called as feed(key, payload, publish_ns) before
+        # the put: the daemon's own MCAP recorder (Recorder.start(bus)). Over Zenoh each sample would
+        # reach a subscriber of this session through zenoh-python's callback thread — a thread wake
+        # and two interpreter-lock hand-overs per message, 5-6 messages a tick (#27).
+        self.local: list[Callable[[str, bytes, int], None]] = []
+        # None: subscribers of this session get every message. A list: only while one of these
+        # says so (whoever subscribes on this session must then add its "am I listening" here)
+        self.in_session: list[Callable[[], bool]] | None = None
+
+    def _entry(self, stream: str) -> tuple[str, Any, Any]:
+        k = key(self.robot_id, stream)
+        remote = self.session.declare_publisher(k, allowed_destination=zenoh.Locality.REMOTE)
+        local = self.session.declare_publisher(k, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        entry = self._pubs[stream] = (k, remote, local)
+        return entry
 
     def publish(self, stream: str, msg: dict, t_wall: float | None = None) -> None:
-        pub = self._pubs.get(stream)
-        if pub is None:
-            pub = self._pubs[stream] = self.session.declare_publisher(key(self.robot_id, stream))
-        pub.put(encode(msg), attachment=wall_attachment(t_wall or time.time()))
+        k, remote, local = self._pubs.get(stream) or self._entry(stream)
+        data = encode(msg)
+        wall_ns = int((t_wall or time.time()) * 1e9)
+        for feed in self.local:
+            feed(k, data, wall_ns)
+        watch = self.in_session
+        to_session = watch is None or any(w() for w in watch)
+        to_wire = remote.matching_status.matching
+        if to_session or to_wire:
+            att = _WALL.pack(wall_ns)
+            if to_session:
+                local.put(data, attachment=att)
+            if to_wire:
+                remote.put(data, attachment=att)
         self.published += 1
 
     def close(self) -> None:
-        for p in self._pubs.values():
-            p.undeclare()
+        self.local.clear()
+        for _, remote, local in self._pubs.values():
+            remote.undeclare()
+            local.undeclare()
         self._pubs.clear()

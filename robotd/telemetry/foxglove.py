@@ -94,6 +94,11 @@ class FoxgloveBridge:
     def port(self) -> int:
         return self.shim.port
 
+    def watching(self) -> bool:
+        """Whether a client watches some channel (the bridge then subscribes on the daemon's session:
+        robotd's Bus.in_session)."""
+        return self._watched.is_set()
+
     def add_topic(self, topic: str) -> None:
         import foxglove
 

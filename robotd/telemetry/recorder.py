@@ -23,6 +23,7 @@ from collections import deque
 from pathlib import Path
 
 import msgspec
+import zenoh
 from mcap.writer import CompressionType, Writer
 
 from robotd.telemetry.bus import PREFIX, read_wall_attachment
@@ -60,9 +61,16 @@ class McapLog:
         for name, data in (metadata or {}).items():
             self.w.add_metadata(name, data)
 
-    def record(self, topic: str, data: bytes, log_ns: int, publish_ns: int | None = None) -> bool:
-        """Validate and write one message from the bus; False (and counted) when it is skipped."""
+    def record(self, topic: str, data: bytes, log_ns: int, publish_ns: int | None = None,
+               trusted: bool = False) -> bool:
+        """Validate and write one message from the bus; False (and counted) when it is skipped.
+        ``trusted``: published by this process's own :class:`~robotd.telemetry.bus.Bus` (messages
+        built by the stage telemetry, whose schemas tests/test_telemetry.py checks): written without
+        decoding and validating again — that was most of the recorder's time per message."""
         stream = stream_of(topic)
+        if trusted and stream != "config":
+            self.write(topic, data, log_ns, publish_ns)
+            return True
         try:
             msg = _decode(data)
         except (msgspec.DecodeError, ValueError):
@@ -128,21 +136,38 @@ class Recorder:
         self._expect = 1 << 62
         self._thread = threading.Thread(target=self._run, name="robotd-recorder", daemon=True)
         self._sub = None
+        self._bus = None
 
     def _on_sample(self, sample) -> None:  # noqa: ANN001 — zenoh callback thread
-        # Runs inside the publisher's put() for our own publications: as little as possible here
-        # (a GIL-atomic deque append, no lock); the recorder thread unpacks the sample.
+        # As little as possible here (a GIL-atomic deque append, no lock); the recorder thread
+        # unpacks the sample (``None`` payload: a zenoh Sample, from another session).
+        self._offer((sample, None, time.time_ns(), None))
+
+    def _on_local(self, topic: str, data: bytes, publish_ns: int) -> None:
+        """Bus.local: a publication of this process's own bus, on the publishing thread."""
+        self._offer((topic, data, time.time_ns(), publish_ns))
+
+    def _offer(self, item: tuple) -> None:
         self.received += 1
         if self.received >= self._expect:  # stop() waits for this count (an int compare otherwise)
             self._arrived.set()
         if len(self.q) >= self.queue_size:
             self.dropped += 1
         else:
-            self.q.append((sample, time.time_ns()))
+            self.q.append(item)
 
-    def start(self) -> Recorder:
+    def start(self, bus=None) -> Recorder:  # noqa: ANN001 — the Bus publishing on this session
+        """With ``bus`` (the daemon's own, on the same session), its publications are handed over
+        in-process (``Bus.local``) and the subscription takes only other sessions' samples: the
+        same messages, without a Zenoh callback thread per sample."""
         self._thread.start()
-        self._sub = self.session.declare_subscriber(self.keyexpr, self._on_sample)
+        if bus is not None:
+            bus.local.append(self._on_local)
+            self._bus = bus
+            self._sub = self.session.declare_subscriber(self.keyexpr, self._on_sample,
+                                                        allowed_origin=zenoh.Locality.REMOTE)
+        else:
+            self._sub = self.session.declare_subscriber(self.keyexpr, self._on_sample)
         return self
 
     def _run(self) -> None:
@@ -164,9 +189,12 @@ class Recorder:
                     self.quiet.wait(TICK_WAIT_S)
                     # a loop whose window never opens (a very high rate) still gets a few per tick
                     credit = MIN_PER_TICK - 1 if self.quiet.open_for() <= 0 else 0
-                sample, log_ns = self.q.popleft()
-                self.log.record(str(sample.key_expr), sample.payload.to_bytes(), log_ns,
-                                read_wall_attachment(sample.attachment))
+                topic, data, log_ns, publish_ns = self.q.popleft()
+                if data is None:  # a zenoh Sample from another session: validated
+                    self.log.record(str(topic.key_expr), topic.payload.to_bytes(), log_ns,
+                                    read_wall_attachment(topic.attachment))
+                else:
+                    self.log.record(topic, data, log_ns, publish_ns, trusted=True)
                 dirty = True
             if dirty and time.monotonic() - last_flush >= self.flush_s:
                 # a chunk flush is the longest hold (~1-3 ms): start it early in a window
@@ -192,6 +220,10 @@ class Recorder:
         self._expect = expect
         if self.received < expect:
             self._arrived.wait(timeout)
+        if self._bus is not None:
+            if self._on_local in self._bus.local:
+                self._bus.local.remove(self._on_local)
+            self._bus = None
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
