@@ -60,6 +60,7 @@ class Server:
         self.shared: dict = {}  # the simulated robot (if any) persists across missions
         self.loop_task: asyncio.Task | None = None
         self.current = None
+        self.starting = False  # a start is opening the ROS 2 session (off the event loop)
         self.quiet = None  # the recorder's QuietWindow, while one runs
         self.missions = 0
         self.last: dict | None = None
@@ -138,7 +139,7 @@ class Server:
 
     async def _start(self, goal: tuple[float, float, float]) -> tuple[bool, dict]:
         x, y, th = goal
-        if self.current is not None:
+        if self.current is not None or self.starting:
             return self._refuse("start", "busy", "a mission is running; abort it first")
         try:
             cfg = config_mod.with_goal(self.cfg, Pose.from_deg(x, y, th), "goal")
@@ -154,7 +155,7 @@ class Server:
         loop.quiet = self.quiet
         if self.bus is not None:
             try:  # telemetry.ros2: this mission's stages on the ROS 2 graph too
-                ros = runtime.ros2_stages(loop, cfg) if cfg.telemetry.ros2 else None
+                ros = await self._ros2_stages(loop, cfg) if cfg.telemetry.ros2 else None
             except ConfigError as e:
                 return self._refuse("start", "config", str(e))
             runtime.attach_stage_telemetry(loop, cfg, runtime.with_ros2(loop, ros, self.bus.publish),
@@ -167,6 +168,16 @@ class Server:
         self._event("info", "mission started", "", f"mission {self.missions} started: goal ({x:g}, {y:g}, {th:g}°)",
                     goal=[x, y, th])
         return True, {"accepted": True, "mission": self.missions, "goal": [x, y, th]}
+
+    async def _ros2_stages(self, loop, cfg: Config):  # noqa: ANN001, ANN202 — a ControlLoop, a Ros2Stages
+        """Opened on a thread: the first mission opens the ROS 2 session, and connecting to the router
+        can take seconds (10 s to give up on one that does not answer) while queries, the heartbeat
+        and the systemd watchdog must go on. ``starting`` keeps a second start out meanwhile."""
+        self.starting = True
+        try:
+            return await asyncio.to_thread(runtime.ros2_stages, loop, cfg)
+        finally:
+            self.starting = False
 
     async def _run(self, loop) -> None:  # noqa: ANN001
         try:
@@ -213,7 +224,7 @@ class Server:
         return ok, why
 
     def _reload(self) -> tuple[bool, str]:
-        if self.current is not None:
+        if self.current is not None or self.starting:
             return False, f"mission {self.missions} is running; send SIGHUP again once it has ended"
         try:
             new = self.reload_config()
