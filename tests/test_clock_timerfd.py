@@ -143,3 +143,27 @@ def test_an_event_loop_without_add_reader_falls_back(monkeypatch):
 
     asyncio.run(main())
     assert c.timer == "asyncio" and "add_reader" in c.timer_problem and c.spin_s == 0.0012
+
+
+@linux_only
+def test_a_wake_up_with_a_later_sleeper_leaves_the_timer_armed_and_not_readable():
+    """The waker re-arms instead of reading the expiry count (one system call per wake-up): the
+    kernel must then report the descriptor not readable, or the event loop would call it in a loop."""
+    import select
+
+    c = ScaledClock(1.0)
+    readable: list[bool] = []
+
+    async def main() -> None:
+        t0 = c.now()
+        later = asyncio.ensure_future(c.sleep_until(t0 + 0.3))
+        await c.sleep_until(t0 + 0.02)
+        readable.append(bool(select.select([c._waker.tfd.fd], [], [], 0)[0]))
+        await later
+        t1 = time.process_time()
+        await c.sleep_until(c.now() + 0.2)  # a sleep alone: the process stays off the CPU
+        readable.append(time.process_time() - t1 < 0.05)
+
+    asyncio.run(main())
+    c.close()
+    assert readable == [False, True]

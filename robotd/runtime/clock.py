@@ -53,7 +53,6 @@ class _Waker:
         return fut
 
     def _fire(self) -> None:
-        self.tfd.clear()
         now = time.monotonic_ns()
         heap = self.heap
         while heap and (heap[0][0] <= now or heap[0][2].done()):
@@ -61,9 +60,12 @@ class _Waker:
             if not fut.done():  # a cancelled sleeper stays in the heap until its turn
                 fut.set_result(None)
         if heap:
+            # re-arming resets the expiry count (the descriptor stops being readable): no read()
+            # needed, one system call per wake-up instead of two (tests/test_clock_timerfd.py)
             self.tfd.arm(heap[0][0])
             self.armed = heap[0][0]
         else:
+            self.tfd.clear()
             self.armed = None  # nothing waits: the timer stays unarmed (it fired once, it is spent)
 
     def close(self) -> None:
