@@ -195,3 +195,82 @@ def test_replay_pose_source_reruns_a_recorded_mission(recorded_run, tmp_path):
     diff[:, 2] = np.angle(np.exp(1j * diff[:, 2]))
     assert np.abs(diff).max() < 1e-9
     assert np.abs(replayed[0, :2] - (0.5, 0.7)).max() < 1e-9
+
+
+def test_the_bus_feeds_its_recorder_once_and_other_sessions_get_the_same_samples(tmp_path):
+    """#27: the daemon's recorder is fed in-process and its subscription takes only other sessions'
+    samples; the wire carries a key only while someone subscribes; the daemon's own session only
+    while ``Bus.in_session`` says so. Checked against another session's subscriber and the mcap
+    library's reader: every sample once, the same bytes and attachment, a forged one still refused."""
+    import queue
+    import threading
+
+    import zenoh
+    from helpers import PortTaken, on_free_port
+
+    from robotd.telemetry.bus import Bus, BusError, BusSettings, open_session, read_wall_attachment
+    from robotd.telemetry.recorder import Recorder
+
+    def daemon_session(port: int):  # noqa: ANN202
+        try:
+            return open_session(BusSettings(listen=(f"tcp/127.0.0.1:{port}",)))
+        except BusError as e:
+            raise PortTaken from e
+
+    port, a = on_free_port(daemon_session)
+    b = open_session(BusSettings(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+    try:
+        bus = Bus(a, "t1")
+        bus.in_session = []
+        rec = Recorder(a, "robotd/t1/**", tmp_path / "t1.mcap").start(bus)
+        remote: queue.Queue = queue.Queue()
+        local: queue.Queue = queue.Queue()
+
+        def keep(q: queue.Queue):  # noqa: ANN202
+            return lambda s: q.put((str(s.key_expr), s.payload.to_bytes(), read_wall_attachment(s.attachment)))
+
+        sub_b = b.declare_subscriber("robotd/t1/tick", keep(remote))
+        sub_a = a.declare_subscriber("robotd/t1/tick", keep(local))
+        # wait until b's subscription has reached the daemon's session (Zenoh's matching status)
+        probe = a.declare_publisher("robotd/t1/tick", allowed_destination=zenoh.Locality.REMOTE)
+        matched = threading.Event()
+        listener = probe.declare_matching_listener(lambda st: matched.set() if st.matching else None)
+        assert probe.matching_status.matching or matched.wait(10), "the other session's subscriber never matched"
+        listener.undeclare()
+        probe.undeclare()
+        sent = []
+        for k in range(40):
+            if k == 20:
+                bus.in_session.append(lambda: True)  # e.g. a Foxglove client started watching
+            msg = {"t": k * 0.01, "k": k, "lateness_ms": 0.1, "compute_ms": 0.05, "pose_age_ms": None,
+                   "state": "running", "commanded": k % 2 == 0}
+            bus.publish("tick", msg, 1_700_000_000.0 + k)
+            sent.append(msg)
+        got = [remote.get(timeout=10) for _ in range(40)]
+        assert [json.loads(p) for _, p, _ in got] == sent
+        assert {t for t, _, _ in got} == {"robotd/t1/tick"}
+        assert [w for _, _, w in got] == [int((1_700_000_000.0 + k) * 1e9) for k in range(40)]
+        mine = [local.get(timeout=10) for _ in range(20)]
+        assert [json.loads(p)["k"] for _, p, _ in mine] == list(range(20, 40))  # only while watched
+        assert local.empty()
+        # another session on the robot's key space: recorded when valid, refused when not
+        pb = b.declare_publisher("robotd/t1/tick")
+        pb.put(b'{"nope": 1}')
+        b.put("robotd/t1/diagnostics", json.dumps({"t": 1.0, "event": "from b"}))
+        rec.stop(expect=42, timeout=10)
+        pb.undeclare()
+        sub_a.undeclare()
+        sub_b.undeclare()
+        bus.close()
+    finally:
+        b.close()
+        a.close()
+    assert rec.received == 42 and rec.invalid == {"robotd/t1/tick": 1}
+    with open(tmp_path / "t1.mcap", "rb") as f:
+        msgs = [(ch.topic, json.loads(m.data), m.publish_time) for _, ch, m in make_reader(f).iter_messages()]
+    ticks = [(d, pt) for t, d, pt in msgs if t == "robotd/t1/tick"]
+    assert [d for d, _ in ticks] == sent  # each once, as sent
+    assert [pt for _, pt in ticks] == [int((1_700_000_000.0 + k) * 1e9) for k in range(40)]
+    assert [d for t, d, _ in msgs if t == "robotd/t1/diagnostics"] == [{"t": 1.0, "event": "from b"}]
+    validator = jsonschema.Draft7Validator(schema_for("tick"))
+    assert all(validator.is_valid(d) for d, _ in ticks)
