@@ -81,6 +81,8 @@ def main() -> None:
     s["cpu_percent_of_one_core"] = 100.0 * cpu / (w1 - w0)
     s["cpu_user_percent"] = 100.0 * (r1.ru_utime - r0.ru_utime) / (w1 - w0)
     s["cpu_system_percent"] = 100.0 * (r1.ru_stime - r0.ru_stime) / (w1 - w0)
+    # per tick: on a loaded machine the loop runs fewer ticks than asked, and % of a core hides that
+    s["cpu_us_per_tick"] = 1e6 * cpu / max(loop.stats.ticks, 1)
     s["timer"] = getattr(clock, "timer", "asyncio+spin")
     if args.speed != 1.0:
         s["speed"] = args.speed

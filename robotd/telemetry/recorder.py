@@ -68,8 +68,10 @@ class McapLog:
         built by the stage telemetry, whose schemas tests/test_telemetry.py checks): written without
         decoding and validating again — that was most of the recorder's time per message."""
         stream = stream_of(topic)
-        if trusted and stream != "config":
+        if trusted:
             self.write(topic, data, log_ns, publish_ns)
+            if stream == "config":  # decoded for the mission's metadata record only
+                self._announce(topic, _decode(data), log_ns, publish_ns or log_ns)
             return True
         try:
             msg = _decode(data)
@@ -121,7 +123,6 @@ class Recorder:
     def __init__(self, session, keyexpr: str, path: str | Path, queue_size: int = 10000,  # noqa: ANN001
                  metadata: dict[str, dict[str, str]] | None = None, flush_s: float = 0.4):
         self.session, self.keyexpr = session, keyexpr
-        compile_all()
         self.log = McapLog(path, metadata)
         self.path = self.log.path
         self.flush_s = flush_s
@@ -167,6 +168,11 @@ class Recorder:
             self._sub = self.session.declare_subscriber(self.keyexpr, self._on_sample,
                                                         allowed_origin=zenoh.Locality.REMOTE)
         else:
+            # every sample will be validated: compile the validators now (~0.1 s), not on this
+            # thread in the middle of the first ticks. With a bus only other sessions' samples are
+            # (rare: a validator is compiled at its stream's first one) — a `run --speed 20` of a
+            # 10 s mission no longer pays ~13 ms of CPU per simulated second for them
+            compile_all()
             self._sub = self.session.declare_subscriber(self.keyexpr, self._on_sample)
         return self
 
