@@ -17,6 +17,14 @@ resuming, a board unreachable for ``unreachable_timeout_s`` ends the mission too
 *Unverified*, so configurable: which channel is the left side and each channel's sign; the
 board has no command timeout of its own (we assume none: the host re-sends, stops, and runs a
 watchdog thread that sends ``stop`` when the loop goes quiet).
+
+A late reply is a stalled board, and a stalled board keeps its wheels on the last ``mogo``: it
+reads nothing else until it has answered, so the ``stop`` we write on the timeout is executed
+only when the stall ends (#24: a 0.3 s stall after a fast tight turn took a robot out of free
+space). Nothing on the host can cut a stall short; ``stall_budget_s`` (``stall_budget_s`` here)
+is the longest one the last line plans for (it holds every command that long before braking,
+runtime/monitors/last_line.py). Stalls are measured (``max_stall_s``) and one beyond the budget is
+counted (``stalls_over_budget``).
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ from pathlib import Path
 import serial
 
 from robotd.config.devices import check_command_line, check_vpid
-from robotd.config.plant import kinematics_options
+from robotd.config.plant import STALL_BUDGET_S, kinematics_options
 from robotd.config.schema import ConfigError, Node
 from robotd.plant.wheels import Kinematics
 from robotd.runtime.adapters import AdapterContext, DeviceError
@@ -87,8 +95,14 @@ class CorowareSerialSink:
     def __init__(self, port: str, baud: int, kin: Kinematics, reply_timeout_s: float = 0.1,
                  resume_after_fault: bool = False, vpid: str | None = None, resend_s: float = 0.1,
                  unreachable_timeout_s: float = 1.0, handshake_timeout_s: float = 1.0, watchdog_s: float = 0.2,
-                 by_id_dir: Path = BY_ID_DIR, subtick: bool = True, stop_retry_s: float = 3.0):
+                 by_id_dir: Path = BY_ID_DIR, subtick: bool = True, stop_retry_s: float = 3.0,
+                 stall_budget_s: float = STALL_BUDGET_S):
         self.port_name, self.baud, self.kin = port, baud, kin
+        # the longest a stalled board may keep executing a command (read by the last line at open)
+        self.stall_budget_s = stall_budget_s
+        self.max_stall_s = 0.0  # the longest command → reply time seen, late replies included
+        self.stalls_over_budget = 0
+        self._written_at: dict[int, float] = {}  # sequence number → when it was written (until answered)
         # sub-tick commands: each wheel's rounding residual is carried to the next mogo
         self.subtick = SubTick(2, kin.max_ticks, enabled=subtick)
         self.reply_timeout = reply_timeout_s
@@ -176,6 +190,7 @@ class CorowareSerialSink:
                 raise SinkFault("write blocked", f"{n} of {len(data)} bytes of {line!r} written")
             self._sent += 1
             self.last_write = time.perf_counter()
+            self._written_at[self._sent] = self.last_write
             return self._sent
 
     def _flush_input(self) -> None:
@@ -227,6 +242,7 @@ class CorowareSerialSink:
 
     def _on_reply(self, text: bytes) -> None:
         self._answered += 1
+        self._measure_stall(self._answered)
         if self._sync_q is not None:
             self._sync_q.put_nowait(text)
             return
@@ -247,6 +263,21 @@ class CorowareSerialSink:
                     self._unsolicited_run = 0
                     self._fail_pending(SinkFault("garbage", f"more than {MAX_UNSOLICITED} prompts answering "
                                                             "nothing since the last real reply"))
+
+    def _measure_stall(self, n: int) -> None:
+        """How long the board took to answer command ``n``: while it had not, it executed nothing
+        after it (a stall longer than the budget is outside what the last line planned for)."""
+        with self._wire:
+            written = self._written_at.pop(n, None)
+            if len(self._written_at) > 64:  # numbers skipped by a resync are never answered
+                for k in [k for k in self._written_at if k < n]:
+                    del self._written_at[k]
+        if written is None:
+            return
+        took = time.perf_counter() - written
+        self.max_stall_s = max(self.max_stall_s, took)
+        if took > self.stall_budget_s:
+            self.stalls_over_budget += 1
 
     def _fail_pending(self, fault: SinkFault) -> None:
         if self._reply is not None and not self._reply.done():
@@ -500,9 +531,19 @@ class CorowareSerialSink:
         while True:
             if self._refused is not None:
                 raise SinkFault("stop not confirmed", str(self._refused))
+            # the loop waits here (a hold stops the wheels every tick), so send() — which says when the
+            # link has been down for drive.unreachable_timeout_s — is not called: say it here too, and
+            # never wait past it (an attempt may queue behind a re-synchronisation holding the line)
+            self._raise_if_unreachable()
+            until = deadline
+            if self._unready_since is not None:
+                until = min(until, self._unready_since + self.unreachable_timeout + 1e-3)
             try:
-                await self._ack("stop")
+                await asyncio.wait_for(self._ack("stop"), max(0.0, until - time.monotonic()))
                 return
+            except TimeoutError:
+                self._raise_if_unreachable()
+                raise SinkFault("stop not confirmed", "no ACK to 'stop' within 1 s") from None
             except SinkFault as f:
                 if time.monotonic() > deadline:
                     raise SinkFault("stop not confirmed", str(f)) from None
@@ -543,6 +584,8 @@ class CorowareSerialSink:
         out = {"firmware": self.firmware, "commands": self.commands, "reconnects": self.reconnects,
                "reopens": self.reopens, "faults": [k for _, k in self.faults], "late_replies": self.late_replies,
                "unsolicited": self.unsolicited, "stop_confirmed": self._stop_heard, "final_stops": self.final_stops,
+               "stall_budget_s": self.stall_budget_s, "max_stall_s": round(self.max_stall_s, 4),
+               "stalls_over_budget": self.stalls_over_budget,
                "resolution": {**self.kin.resolution(), "subtick": self.subtick.enabled}}
         if self.identity is not None:
             out["device"] = self.identity.describe()
@@ -580,6 +623,12 @@ def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
         raise ConfigError(f"{p}.reply_timeout_s", f"{reply_timeout:g} s is shorter than a mogo round trip at "
                                                   f"{baud} baud allows; use at least {1.5 * wire:.3f}")
     periods = opts.integer("watchdog_periods", 20, ge=0)
+    # a reply within the timeout is no fault, so the wheels may hold a command at least that long
+    stall = opts.number("stall_budget_s", max(STALL_BUDGET_S, reply_timeout), ge=0, le=5)
+    if stall < reply_timeout:
+        raise ConfigError(f"{p}.stall_budget_s", f"{stall:g} s is shorter than drive.reply_timeout_s "
+                                                 f"({reply_timeout:g} s), which a board may take without a fault; "
+                                                 f"use at least {reply_timeout:g}")
     return CorowareSerialSink(
         port=port,
         baud=baud,
@@ -593,4 +642,5 @@ def create_sink(opts: Node, ctx: AdapterContext) -> CorowareSerialSink:
         watchdog_s=periods / ctx.loop_rate_hz,
         subtick=opts.boolean("subtick", True),
         stop_retry_s=opts.number("stop_retry_s", 3.0, ge=0, le=60),
+        stall_budget_s=stall,
     )

@@ -106,5 +106,24 @@ def drive_subtick(drive: dict) -> bool:
     return Node({"subtick": drive.get("subtick", True)}, "drive").boolean("subtick")
 
 
+# A serial board whose reply is late reads nothing else meanwhile: its wheels hold the last command
+# for the whole stall (#24). The longest stall the last line plans for unless the drive section says
+# otherwise (coroware_serial's stall_budget_s): the mock firmware's late reply, 0.3 s, and its wire time.
+STALL_BUDGET_S = 0.35
+
+
+def drive_stall_budget(drive: dict, plant: PlantParams) -> float:
+    """The link stall (s) the last line budgets for the drive the plant models: none on the ideal
+    plant (commands arrive every tick); the CoroWare drive's ``stall_budget_s`` on the hardware-like
+    one, which is a CoroWare base whatever the config's drive (as its kinematics are)."""
+    if plant.ideal:
+        return 0.0
+    if drive.get("type") != "coroware_serial":
+        return STALL_BUDGET_S
+    n = Node({k: drive[k] for k in ("stall_budget_s", "reply_timeout_s") if k in drive}, "drive")
+    floor = n.number("reply_timeout_s", 0.0, gt=0) if n.has("reply_timeout_s") else 0.0
+    return n.number("stall_budget_s", max(STALL_BUDGET_S, floor), ge=0, le=5)
+
+
 __all__ = ["PlantParams", "IDEAL", "HARDWARE", "parse_plant", "with_preset", "kinematics_options",
-           "drive_kinematics_options", "drive_subtick"]
+           "drive_kinematics_options", "drive_subtick", "STALL_BUDGET_S", "drive_stall_budget"]

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from robotd.config import Config
-from robotd.config.plant import PlantParams, drive_kinematics_options, drive_subtick
+from robotd.config.plant import PlantParams, drive_kinematics_options, drive_stall_budget, drive_subtick
 from robotd.control.angles import wrap
 from robotd.control.controller import Controller
 from robotd.control.limits import Limits
@@ -100,7 +100,7 @@ def simulate(
     telemetry: StageTelemetry | None = None, *, limits: Limits | None = None, plant: PlantParams | None = None,
     kinematics: Kinematics | None = None, gate: GateParams | None = None, loop: LoopParams | None = None,
     seed: int = 0, subtick: bool = True, motion: MotionParams | None = None, configured: Kinematics | None = None,
-    frozen: FrozenParams | None = None,
+    frozen: FrozenParams | None = None, stall_s: float = 0.0,
 ) -> SimResult:
     """Run the controller at period dt against a simulated robot, as the daemon would.
 
@@ -138,6 +138,8 @@ def simulate(
     for mon in monitors:
         if isinstance(mon, Stall):
             mon.resolution = drive.command_floor
+        if isinstance(mon, LastLine):  # the drive's link-stall budget, as the daemon's loop sets it
+            mon.budget_stall(stall_s)
     free = next((m for m in monitors if isinstance(m, FreeSpace)), None)
 
     x, y, th = start.x, start.y, start.theta
@@ -260,4 +262,5 @@ def simulate_config(cfg: Config, plant: PlantParams | None = None, telemetry: St
                     telemetry, limits=cfg.limits, plant=plant or cfg.plant,
                     kinematics=Kinematics(**drive_kinematics_options(cfg.drive)), gate=cfg.outliers, loop=cfg.loop,
                     seed=cfg.sim.seed if seed is None else seed, subtick=drive_subtick(cfg.drive),
-                    motion=cfg.motion, frozen=cfg.frozen)
+                    motion=cfg.motion, frozen=cfg.frozen,
+                    stall_s=drive_stall_budget(cfg.drive, plant or cfg.plant))

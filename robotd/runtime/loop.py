@@ -24,6 +24,7 @@ from robotd.runtime.adapters import DeviceError, DriveSink, PoseSample, PoseSour
 from robotd.runtime.clock import Clock, TickSchedule
 from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, command_cap, command_verdict, default_monitors
+from robotd.runtime.monitors.last_line import LastLine
 from robotd.runtime.outliers import OutlierGate
 from robotd.runtime.priority import LoopPriority
 from robotd.runtime.stats import LoopStats
@@ -183,6 +184,11 @@ class ControlLoop:
         for mon in self.monitors:
             if isinstance(mon, Stall) and res is not None:
                 mon.resolution = res
+        # the last line holds each command through the longest link stall the drive budgets (#24)
+        stall = getattr(self.sink, "stall_budget_s", 0.0)
+        for mon in self.monitors:
+            if isinstance(mon, LastLine):
+                mon.budget_stall(stall)
         return True
 
     async def _stop_wheels(self) -> None:
