@@ -15,8 +15,10 @@ import pytest
 from helpers import mission_time
 
 from robotd import config
+from robotd.config.plant import STALL_BUDGET_S
 from robotd.daemon.demo import run_demo
 from robotd.runtime.mission import State
+from robotd.runtime.monitors import LastLine
 from robotd_adapters.coroware import CorowareSerialSink, Kinematics, SinkFault
 from robotd_adapters.coroware_mock import MockFirmware, serving_in_thread
 
@@ -97,6 +99,10 @@ def test_delayed_replies_mid_mission_resync_and_the_mission_arrives():
     assert d["faults"] == ["reply timeout"], d  # nothing else: no "unexpected output", no failed handshake
     assert d["late_replies"] >= 1 and d["reconnects"] == 1 and d["reopens"] == 0
     assert s["stopped"] and fw.commands[-1] == "stop"
+    # the late reply was a stall (the board ran the last mogo meanwhile: tests/test_link_stall.py), and
+    # the loop handed the drive's stall budget to the last line, which held every command through it
+    ll = next(m for m in loop.monitors if isinstance(m, LastLine))
+    assert ll.stall_s == d["stall_budget_s"] == STALL_BUDGET_S and d["max_stall_s"] >= fw.slow_s
 
 
 def test_a_board_that_stops_answering_ends_the_mission_within_the_unreachable_timeout():
