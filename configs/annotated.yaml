@@ -221,6 +221,8 @@ drive:                # `robotd run`: which installed drive sink, and its option
 #   resume_after_fault: false  # true: after a fault and reconnect, keep driving the mission
 #   vpid: "2:0:5:45"           # optional: set velocity PID P:I:D:A at the handshake (four integers 0-65535)
 #   stop_retry_s: 3.0          # at the end, how long a stop the board has not confirmed is retried
+#   stall_budget_s: 0.35       # the longest late reply (a stalled board: its wheels keep the last mogo)
+#                              # the last line plans every command for; >= reply_timeout_s; docs/serial.md
 #   wheel_diameter_m: 0.1
 #   ticks_per_rev: 624         # encoder ticks per wheel revolution
 #   pid_period_s: 0.016667     # the vpid loop period: mogo values are ticks per period
