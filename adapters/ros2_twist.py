@@ -8,6 +8,11 @@ ROS graph and sends nothing if none appears; ``stop()`` publishes zero and then 
 zero at the loop rate until the next command or the end of the mission, so a base's
 ``cmd_vel_timeout`` is never what stops the robot; a subscription that disappears mid-mission
 makes the next command (or stop) raise: a drive fault, whose last word on the wire was zero.
+
+Delivery is not acknowledged, so a stalled route (a router backlog, a dropped link) is not seen
+here: the base keeps the last twist it got until the next arrives or its own ``cmd_vel_timeout``
+stops it (diff_drive_controller's default: 0.5 s). ``stall_budget_s`` (default that 0.5 s; set it
+to the base's timeout) is how long the last line plans for each command to be held (#24).
 """
 
 from __future__ import annotations
@@ -30,8 +35,9 @@ class Ros2TwistSink:
     simulated = False
 
     def __init__(self, shared: SharedParticipant, topic: str, stamped: bool, frame_id: str, wait_s: float,
-                 rate_hz: float, field: str = "drive"):
+                 rate_hz: float, field: str = "drive", stall_budget_s: float = 0.5):
         self.shared, self.settings = shared, shared.settings
+        self.stall_budget_s = stall_budget_s  # read by the last line when the drive opens
         self.topic = wire.fully_qualified(topic, self.settings.namespace)
         self.rtype = types.ros_type(types.TWIST_STAMPED if stamped else types.TWIST)
         self.stamped, self.frame_id = stamped, frame_id
@@ -189,5 +195,7 @@ def create_sink(opts: Node, ctx: AdapterContext) -> Ros2TwistSink:
         opts.problem(f"{opts.path}.frame_id", "at most 200 characters")
     wait_s = opts.number("wait_s", 5.0, gt=0, le=120)
     settings: Ros2Settings | None = ctx.shared.get("ros2_settings")
+    # the base's cmd_vel_timeout: the longest an undelivered stop leaves the last twist running
+    stall = opts.number("stall_budget_s", 0.5, ge=0, le=5)
     return Ros2TwistSink(shared_participant(ctx.shared, settings), topic, stamped, frame_id, wait_s,
-                         ctx.loop_rate_hz, field=opts.path)
+                         ctx.loop_rate_hz, field=opts.path, stall_budget_s=stall)
