@@ -81,6 +81,115 @@ def test_calibrate_on_a_simulated_pose_source_says_so_before_asking_anything(tmp
     assert "put the robot" not in first
 
 
+def test_serve_on_a_scenario_without_adapters_needs_sim_as_run_does(tmp_path):
+    cfg = scenario_without_adapters(tmp_path)
+    r = robotd("serve", str(cfg), cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robotd: error: pose_source: not in "), lines
+    assert "its missions would drive a simulated robot" in lines[0] and "--sim" in lines[0], lines
+    j = robotd("serve", str(cfg), "--log-format", "json", cwd=tmp_path, timeout=60)
+    objs = [json.loads(ln) for ln in j.stderr.strip().splitlines()]
+    assert j.returncode == 2 and len(objs) == 1, j.stderr  # one JSON object, nothing else
+    assert objs[0]["level"] == "error" and objs[0]["field"] == "pose_source" and objs[0]["exit_code"] == 2
+    assert not list(tmp_path.glob("**/*.mcap"))  # refused before the bus or the recorder started
+
+
+def test_serve_with_sim_serves_and_says_its_missions_are_simulated(tmp_path):
+    from zenoh_lab import Proc
+
+    cfg = scenario_without_adapters(tmp_path)
+    d = Proc("serve", str(cfg), "--sim", "--log-format", "json", cwd=tmp_path)
+    try:
+        assert json.loads(d.wait_line("serving"))["event"].startswith("serving robotd/sim1/mission/")
+        line = json.loads(d.wait_line("simulated adapters"))  # before any mission
+        assert line["event"] == "simulated adapters: pose_source (sim), drive (mock) — no hardware is driven", line
+    finally:
+        code = d.stop()
+    assert code == 143, "".join(d.err)  # SIGTERM, as documented
+
+
+def test_a_reload_that_drops_the_adapters_is_refused_without_sim(tmp_path):
+    """SIGHUP cannot turn a served robot into a simulated one: the old config stays."""
+    import signal
+
+    from zenoh_lab import Proc
+
+    cfg = sim_yaml(tmp_path)
+    d = Proc("serve", str(cfg), "--log-format", "json", cwd=tmp_path)
+    try:
+        d.wait_line("serving")
+        scenario = yaml.safe_load(cfg.read_text())
+        del scenario["pose_source"], scenario["drive"]
+        cfg.write_text(yaml.safe_dump(scenario))
+        d.p.send_signal(signal.SIGHUP)
+        refused = json.loads(d.wait_line("config reload refused"))
+        assert "pose_source: not in the new config" in refused["reason"] and "--sim" in refused["reason"], refused
+    finally:
+        code = d.stop()
+    assert code == 143, "".join(d.err)
+
+
+def test_service_refuses_a_config_whose_serve_would_need_sim(tmp_path):
+    """The unit runs `robotd serve CONFIG` without --sim: for a scenario it would never start."""
+    r = robotd("service", "show", "lab-s3", cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.startswith("robotd: error: pose_source: not in lab-s3") and "--sim" in r.stderr, r.stderr
+
+
+# a third-party adapter package (not robotd's, found only through its entry points): one source
+# that says it is simulated, as a lab's own simulator would
+THIRD_PARTY_SOURCE = """
+from robotd.runtime.adapters import PoseSample
+
+class LabSimSource:
+    simulated = True  # a stand-in for the mocap: robotd must say so
+
+    def __init__(self, clock):
+        self.clock = clock
+
+    async def open(self):
+        pass
+
+    async def poses(self):
+        while True:
+            yield PoseSample(self.clock.now(), 0.5, 0.5, 0.0)
+            await self.clock.sleep(0.01)
+
+    async def close(self):
+        pass
+
+def create(options, ctx):
+    return LabSimSource(ctx.clock)
+"""
+
+
+def third_party_package(tmp_path) -> dict:  # noqa: ANN001
+    """The environment of a subprocess that sees a third-party adapter distribution on PYTHONPATH."""
+    import os
+
+    site = tmp_path / "site"
+    dist = site / "lab_sim_adapters-0.1.dist-info"
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: lab-sim-adapters\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[robotd.pose_sources]\nlab_sim = lab_sim_adapters:create\n")
+    (site / "lab_sim_adapters.py").write_text(THIRD_PARTY_SOURCE)
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+
+
+def test_calibrate_recognises_a_third_party_simulated_adapter(tmp_path):
+    d = yaml.safe_load((ROOT / "configs" / "sim.yaml").read_text())
+    d["pose_source"] = {"type": "lab_sim"}
+    d["drive"] = {"type": "coroware_serial", "port": str(tmp_path / "no-such-tty")}  # real: not named simulated
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(d))
+    r = robotd("calibrate", str(p), "--mocap", "0.5,0.5", "--mocap", "-0.5,0.5", input="", cwd=tmp_path,
+               env=third_party_package(tmp_path), timeout=120)
+    first = r.stderr.splitlines()[0]
+    assert first.startswith("robotd: simulated calibration: pose_source (lab_sim) —"), r.stderr
+    assert "drive" not in first.split("—")[0]  # the real drive is not called simulated
+
+
 # --- Foxglove: the current and the legacy subprotocol ------------------------------------------------
 
 
@@ -543,36 +652,75 @@ def test_the_readme_test_command_is_the_one_ci_runs():
 
 
 def test_every_readme_command_runs_as_written_from_a_fresh_folder(tmp_path):
-    """Each line of each README command block, in order, in a fresh folder, through bash. Skipped,
-    each for a reason: `pip install …` (this venv is the installed one: .ci/run did exactly that),
-    `python3 -m pytest -q` (this suite itself), and `robotd run` when another process holds the
-    daemon's default Zenoh port 7447 on this machine (a shared host; the line needs it free)."""
+    """Each `&&`-part of each README command block, in order, through bash, in a fresh folder (in the
+    clone for `pip`/`ruff`, as the README says). Nothing is skipped:
+
+    - `pip install …` runs as written plus `--dry-run`: pip reads the README's requirement, builds
+      the project's metadata and resolves every dependency against this venv (which `.ci/run`
+      installed with exactly that line) — it must find them all and would install robotd;
+    - `python3 -m pytest -q` is this suite: test_the_readme_test_command_is_the_one_ci_runs checks the
+      README's line is `.ci/run`'s command verbatim, so CI running this test ran it;
+    - `robotd run` does not need port 7447: with telemetry.listen left at its default it moves to
+      the next free port and says so. The test holds 7447 itself (when free) so that path runs."""
+    import os
     import socket
     import subprocess
-
-    with socket.socket() as s:
-        port_free = s.connect_ex(("127.0.0.1", 7447)) != 0
-    import os
     import sys
 
-    # the README's `robotd` is the one installed with this interpreter
+    # the README's `robotd`, `pip` and `python3` are the ones installed with this interpreter
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     ran = []
     for block in readme_blocks():
         for line in block:
             for part in (p.strip() for p in line.split("&&")):
-                if part.startswith("pip install") or part == "python3 -m pytest -q":
+                if part == "python3 -m pytest -q":
+                    test_the_readme_test_command_is_the_one_ci_runs()
+                    ran.append(part)
                     continue
-                if part.startswith("robotd run") and not port_free:
-                    continue
-                cwd = ROOT if part == "ruff check ." else tmp_path
-                r = subprocess.run(["bash", "-c", part], cwd=cwd, capture_output=True, text=True, timeout=600,
-                                   env=env)
+                held = None
+                if part.startswith("robotd run"):
+                    held = socket.socket()
+                    try:
+                        held.bind(("127.0.0.1", 7447))
+                        held.listen()
+                    except OSError:  # taken already (a shared host): the run must move all the same
+                        held.close()
+                        held = None
+                cmd = part + " --dry-run" if part.startswith("pip install") else part
+                cwd = ROOT if part.startswith(("pip ", "ruff ")) else tmp_path
+                try:
+                    r = subprocess.run(["bash", "-c", cmd], cwd=cwd, capture_output=True, text=True, timeout=600,
+                                       env=env)
+                finally:
+                    if held is not None:
+                        held.close()
                 assert r.returncode == 0, (part, r.stdout[-2000:], r.stderr[-2000:])
                 assert "Traceback" not in r.stderr, (part, r.stderr)
+                if part.startswith("pip install"):
+                    assert "Would install robotd-" in r.stdout and "ERROR" not in r.stderr, (part, r.stdout[-500:])
+                if held is not None:
+                    assert "7447 is taken" in r.stderr and "listens on tcp/127.0.0.1:74" in r.stderr, r.stderr
                 ran.append(part)
     assert "robotd demo" in ran and "robotd check lab-s3" in ran, ran
+    assert sum(p.startswith("pip install") for p in ran) == 2 and any(p.startswith("robotd run") for p in ran), ran
     assert list(tmp_path.glob("logs/corobot-*.mcap")) and (tmp_path / "lab-s3.pdf").read_bytes()[:4] == b"%PDF"
+
+
+def test_a_run_with_an_explicit_listen_that_is_taken_is_refused_not_moved(tmp_path):
+    """Only a port robotd chose moves: a taken telemetry.listen the config names is exit 2 naming it."""
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        cfg = scenario_without_adapters(tmp_path)
+        d = yaml.safe_load(cfg.read_text())
+        d["telemetry"]["listen"] = [f"tcp/127.0.0.1:{port}"]
+        cfg.write_text(yaml.safe_dump(d))
+        r = robotd("run", str(cfg), "--sim", "--speed", "10", "-q", cwd=tmp_path, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "robotd: error: telemetry.listen:" in r.stderr and "is taken" not in r.stderr, r.stderr
 
 
 from hypothesis import given, settings  # noqa: E402

@@ -56,8 +56,13 @@ def serve(
     speed: Annotated[float, typer.Option(help="Clock speed for missions (simulated adapters only).")] = 1.0,
     foxglove: FoxgloveOpt = None,
     log_format: LogFormatOpt = "auto",
+    sim: Annotated[bool, typer.Option("--sim", help="Serve on purpose with the simulated pose source and drive "
+                                                    "that a config without pose_source / drive gets.")] = False,
 ) -> None:
     """Wait for missions over Zenoh (queryables robotd/<id>/mission/start|abort|status).
+
+    As with `robotd run`, a config without a pose_source or drive section would drive a
+    simulated robot: that needs --sim (refused otherwise, exit 2, before anything is opened).
 
     Publishes a 1 Hz status heartbeat and, while a mission runs, every stage of the loop;
     records its own key space to MCAP unless telemetry.record is false. Ctrl-C or SIGTERM
@@ -83,9 +88,14 @@ def serve(
         from robotd.config import loader
 
         new = loader.load(cfg.path)
+        missing = [name for name in ("pose_source", "drive") if name not in new.raw]
+        if missing and not sim:  # as at start: no simulated missions unless served with --sim
+            raise ConfigError(missing[0], "not in the new config, so its missions would drive a simulated robot; "
+                                          "serve was started without --sim")
         return replace(new, telemetry=replace(new.telemetry, foxglove=cfg.telemetry.foxglove)) if foxglove else new
 
     log = EventLog(log_format, cfg.robot_id)
+    check_sim_flag(cfg, config, sim, "its missions", log)
     service = Service(Notifier(log=log))
     sims = simulated_sections(cfg)
     srv = Server(cfg, speed, log=log, service=service if service.enabled else None, reload=reload)
@@ -122,15 +132,20 @@ def serve(
 
 
 
-def check_sim_flag(cfg, config, sim: bool) -> None:  # noqa: ANN001 — Config, the CONFIG argument
-    """Refuse to simulate silently: a config that leaves out pose_source / drive needs --sim."""
+def check_sim_flag(cfg, config, sim: bool, what: str = "this run", log: EventLog | None = None) -> None:  # noqa: ANN001
+    """Refuse to simulate silently: a config that leaves out pose_source / drive needs --sim (run
+    and serve alike). Under --log-format json the refusal is also one journal object."""
     missing = [name for name in ("pose_source", "drive") if name not in cfg.raw]
     if missing and not sim:
         also = f" (nor is {missing[1]})" if len(missing) > 1 else ""
-        raise fail(f"{missing[0]}: not in {config}{also}, so this run would drive a simulated robot; "
-                   f"add --sim to do that on purpose, or try `robotd sim {config}` (faster than real time) or "
-                   f"`robotd demo {config}` (the hardware path, mocked), or add a {missing[0]} section for "
-                   "your hardware (docs/adapters.md)")
+        line = (f"{missing[0]}: not in {config}{also}, so {what} would drive a simulated robot; "
+                f"add --sim to do that on purpose, or try `robotd sim {config}` (faster than real time) or "
+                f"`robotd demo {config}` (the hardware path, mocked), or add a {missing[0]} section for "
+                "your hardware (docs/adapters.md)")
+        if log is not None and log.json:
+            log("error", line, "usage", field=missing[0], exit_code=2)
+            raise typer.Exit(2)
+        raise fail(line)
 
 
 @app.command()
@@ -154,6 +169,8 @@ def run(
 
     The wheels are stopped — and the stop confirmed — on arrival, timeout, stale pose,
     pose outside free space, any adapter or controller fault, SIGINT and SIGTERM.
+    With telemetry.listen left at its default and 127.0.0.1:7447 taken (a `robotd serve` or
+    zenohd on this machine), the run listens on the next free port of 7448–7457 and says which.
     Exit 0 arrived, 1 not arrived, 2 bad config or usage, 130/143 after SIGINT/SIGTERM.
     """
     from robotd.control.world import Pose
@@ -188,8 +205,7 @@ def run(
     progress = ProgressLine(not quiet, log)
 
     def say_simulated(loop) -> None:  # noqa: ANN001 — the assembled loop: its adapters say what they are
-        parts = [f"{n} ({cfg.adapter_node(n).data.get('type')})" for n, a in
-                 (("pose_source", loop.source), ("drive", loop.sink)) if getattr(a, "simulated", False)]
+        parts = runtime.simulated_parts(cfg, loop.source, loop.sink)
         if parts:
             progress.tag = SIMULATED_TAG
             what = f"simulated run: {', '.join(parts)} — no hardware is driven"
@@ -198,10 +214,16 @@ def run(
             else:
                 typer.echo(f"robotd: {what}", err=True)
 
+    def say_listen(line: str) -> None:  # the default Zenoh port was taken: which one this run uses
+        if log.lines:
+            log("warning", line, "listen")
+        else:
+            typer.echo(f"robotd: warning: {line}", err=True)
+
     try:
         summary, code = runtime.run_mission(cfg, speed, progress, service if service.enabled else None,
                                             (lambda line: log("info", line, "foxglove")) if log.json else None,
-                                            on_built=say_simulated)
+                                            on_built=say_simulated, on_listen_fallback=say_listen)
     except ConfigError as e:
         raise fail(str(e)) from None
     finally:

@@ -39,6 +39,9 @@ def sim(
     start: Annotated[str | None, typer.Option(
         help="Start pose X,Y,THETA_DEG instead of the config's (e.g. one of `robotd sweep`'s worst starts).",
         show_default=False)] = None,
+    seed: Annotated[int | None, typer.Option(
+        help="Seed of the plant's randomness (mocap noise, spikes) instead of sim.seed (a `robotd sweep "
+             "--plant hardware` start's; plant.seed, when set, wins).", min=0, show_default=False)] = None,
 ) -> None:
     """Simulate the configured mission as fast as possible, with the daemon's limits and safety monitors,
     on the config's plant (default: an ideal unicycle; see the plant section of configs/annotated.yaml).
@@ -66,6 +69,10 @@ def sim(
         plant_p = with_preset(cfg.raw.get("plant"), plant) if plant else cfg.plant
     except ConfigError as e:
         raise fail(str(e)) from None
+    from robotd.cli.offline_room import has_room_mission, sim_room
+
+    if has_room_mission(cfg):  # every robot of the room together (issue #29)
+        sim_room(cfg, config, out_dir, plot, dpi, plant_p, plant or plant_p.model, as_json)
     ctl = cfg.make_controller()
     out_dir.mkdir(parents=True, exist_ok=True)
     base = out_dir / f"sim-{cfg.robot_id}-{stamp()}"
@@ -79,7 +86,7 @@ def sim(
 
     tel = StageTelemetry(emit, cfg.world, cfg.goal, 0.0)
     try:
-        res = simulate_config(cfg, plant_p, tel)
+        res = simulate_config(cfg, plant_p, tel, seed=seed)
     finally:
         log.close()
     csv = base.with_suffix(".csv")
@@ -339,8 +346,10 @@ def sweep(
         "--random-headings/--even-headings",
         help="Headings uniform at random, or evenly spaced from 0°. Default: random for --starts, even for --grid.",
         show_default=False)] = None,
-    plant: Annotated[str, typer.Option(help="Plant: ideal (the exact unicycle of `robotd sim`) or hardware.")]
-    = "ideal",
+    plant: Annotated[str, typer.Option(
+        help="Plant: ideal (the exact unicycle of `robotd sim`) or hardware (`robotd sim --plant hardware`'s: "
+             "drive ticks, serial line, lag, slip, mocap noise and spikes through the outlier gate, the monitors; "
+             "start j seeded sim.seed + j).")] = "ideal",
     duration: Annotated[float | None, typer.Option(
         help="Simulated seconds per start (default: the config's sim.duration_s).", show_default=False)] = None,
     dt: Annotated[float | None, typer.Option(
@@ -352,6 +361,10 @@ def sweep(
     plot: Annotated[bool, typer.Option(help="Write the PNG figure.")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
     as_json: JsonOpt = False,
+    room: Annotated[int | None, typer.Option(
+        help="N robots sharing the room (2-8): random N-robot swaps instead of single starts (docs/sweep.md).",
+        show_default=False)] = None,
+    sets: Annotated[int, typer.Option(help="With --room: how many random start/goal sets.")] = 500,
 ) -> None:
     """Simulate many starts of the configured world at once and classify each one: the
     basin of attraction of the goal.
@@ -381,6 +394,10 @@ def sweep(
         raise fail(f"--dt: expected a period in (0, 0.1] s, got {dt:g}; e.g. --dt 0.01")
     if round(duration / dt) < 1:
         raise fail(f"--duration: {duration:g} s is shorter than one period of {dt:g} s; give a longer one")
+    if room is not None:  # several robots in one room (issue #29)
+        from robotd.cli.sweep_room import sweep_room
+
+        sweep_room(cfg, config, room, sets, plant, duration, dt, seed, limits, out_dir, quiet, as_json)
     from robotd.offline.sweep import SweepParams, run_sweep
     from robotd.offline.sweep_plant import make_plant
     from robotd.offline.sweep_starts import make_starts
@@ -389,6 +406,15 @@ def sweep(
         make_plant(plant)
     except KeyError as e:
         raise fail(f"--plant: {e.args[0]}; use --plant ideal") from None
+    if plant == "hardware":
+        from robotd.offline.sweep_hardware import hardware_plant, unsupported
+
+        try:
+            why = unsupported(hardware_plant(cfg))
+        except ConfigError as e:
+            raise fail(str(e)) from None
+        if why:
+            raise fail(f"--plant hardware: {why}")
     n_all = 1000 if starts is None else starts
     n_wall = 0 if cells is not None else int(round(near_wall * n_all))
     ss = make_starts(cfg.world, n=n_all - n_wall, grid=cells, headings=headings, random_headings=random_headings,

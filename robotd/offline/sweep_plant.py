@@ -1,10 +1,11 @@
 """Plants for the sweep: what a batch of commands does to a batch of robots in one period.
 
 ``ideal`` is the exact unicycle of ``robotd sim`` (robotd/plant/unicycle.py), vectorised.
-A new plant (the hardware-like one: actuator lag, skid slip, as robotd/plant/robot.py models
-one robot) is a factory in :data:`PLANTS` that builds it from the config (where its parameters
-live) and returns an object with the two methods of :class:`BatchPlant`; it may keep per-robot
-state (the actual wheel speeds, say) and drops the robots that leave the batch in ``keep``.
+``hardware`` is not a step but a loop of its own (robotd/offline/sweep_hardware.py: the drive's
+events and the mocap frames fall between the ticks). A new step plant is a factory in
+:data:`PLANTS` that builds it from the config (where its parameters live) and returns an object
+with the two methods of :class:`BatchPlant`; it may keep per-robot state (the actual wheel
+speeds, say) and drops the robots that leave the batch in ``keep``.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from robotd.config import Config
-from robotd.control.batch_angles import wrap
+from robotd.plant.batch_unicycle import unicycle_step
 
 
 class BatchPlant(Protocol):
@@ -30,28 +31,23 @@ class IdealUnicycle:
 
     def step(self, x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray,
              dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        straight = np.abs(w) < 1e-9  # second-order expansion avoids the 0/0 of the arc formula
-        th2 = th + w * dt
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = v / w
-            xa = x + r * (np.sin(th2) - np.sin(th))
-            ya = y - r * (np.cos(th2) - np.cos(th))
-        if straight.any():
-            hm = th + 0.5 * w * dt
-            xa = np.where(straight, x + v * dt * np.cos(hm), xa)
-            ya = np.where(straight, y + v * dt * np.sin(hm), ya)
-        return xa, ya, wrap(th2)
+        return unicycle_step(x, y, th, v, w, dt)
 
     def keep(self, idx: np.ndarray) -> None:
         pass
 
 
 PLANTS: dict[str, Callable[[Config | None], BatchPlant]] = {"ideal": lambda cfg: IdealUnicycle()}
-PLANNED = {"hardware": "the hardware-like plant (actuator lag, skid slip) is not available in the sweep yet"}
+# plants with an event-driven loop of their own instead of a step (`robotd sim --plant hardware`'s:
+# the drive's line, mocap frames through the outlier gate, the monitors — robotd/offline/sweep_hardware.py)
+EVENT_PLANTS = ("hardware",)
 
 
-def make_plant(name: str, cfg: Config | None = None) -> BatchPlant:
-    """The plant called ``name`` for ``cfg``; KeyError with the reason for one that is not there."""
+def make_plant(name: str, cfg: Config | None = None) -> BatchPlant | None:
+    """The plant called ``name`` for ``cfg`` (None: one of EVENT_PLANTS, run by its own loop);
+    KeyError with the reason for one that is not there."""
     if name in PLANTS:
         return PLANTS[name](cfg)
-    raise KeyError(PLANNED.get(name, f"unknown plant {name!r} (there is: {', '.join(PLANTS)})"))
+    if name in EVENT_PLANTS:
+        return None
+    raise KeyError(f"unknown plant {name!r} (there is: {', '.join((*PLANTS, *EVENT_PLANTS))})")
