@@ -44,8 +44,10 @@ from robotd.runtime.outliers import GateParams, OutlierGate
 
 ROOT = Path(__file__).resolve().parent.parent
 LAB = ROOT / "configs" / "lab-s3.yaml"
-# of make_starts(lab-s3, n=100, seed=1): 82 is stopped by the stall watchdog by a wall, 97's measured
-# pose leaves free space (a fault) after the last line refused 44 commands, the rest arrive
+# of make_starts(lab-s3, n=100, seed=1): 82 is stopped by the stall watchdog by a wall, the rest arrive
+# but 97: its measured pose left free space (a fault) after the last line refused 44 commands until the
+# last line held each command through the drive's link-stall budget (#24); now it refuses 134 and the
+# stall watchdog stops it by the wall, in free space. No start of these 100 faults any more.
 SLICE = [0, 3, 82, 97]
 
 
@@ -226,7 +228,7 @@ def test_sweep_agrees_with_robotd_sim_plant_hardware_start_by_start(lab_slice, k
 
 def test_the_slice_covers_every_way_a_run_ends(lab_slice):
     out = lab_slice[4]
-    assert {0, 2, 4} <= set(out["end"].tolist()) and (out["end"] == END_ARRIVED).sum() >= 2
+    assert {0, 4} <= set(out["end"].tolist()) and (out["end"] == END_ARRIVED).sum() >= 2
     assert out["refused"].max() > 0
 
 

@@ -34,7 +34,7 @@ from dataclasses import replace
 import numpy as np
 
 from robotd.config import Config
-from robotd.config.plant import PlantParams, drive_kinematics_options, drive_subtick, with_preset
+from robotd.config.plant import PlantParams, drive_kinematics_options, drive_stall_budget, drive_subtick, with_preset
 from robotd.control.batch_controller import BatchController
 from robotd.control.batch_envelope import BatchEnvelope
 from robotd.control.batch_field import BatchField
@@ -163,7 +163,9 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
     motion_p = cfg.motion if not p.ideal else replace(cfg.motion or MotionParams(), earn_s=0.0)
     motion = BatchMotion(n, motion_p, dt)
     capping = motion_p.enabled and motion_p.earn_s > 0
-    last = (BatchLastLine(clearance, n, limits.accel_max, 1.0 / loop.rate_hz, motion_p.lag_s, dt)
+    # the drive's link-stall budget, as robotd sim and the daemon's loop give it to the last line (#24)
+    last = (BatchLastLine(clearance, n, limits.accel_max, 1.0 / loop.rate_hz, motion_p.lag_s, dt,
+                          stall_s=drive_stall_budget(cfg.drive, p))
             if limits is not None else None)
     subtick = drive_subtick(cfg.drive)
     stall = None

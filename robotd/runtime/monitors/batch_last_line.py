@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from robotd.runtime.monitors.last_line import MAX_STEPS, OBSERVE_S
+from robotd.runtime.monitors.last_line import MAX_STEPS, OBSERVE_S, TURN_LOSS
 
 Clearance = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -30,9 +30,11 @@ def arc_points(x: np.ndarray, y: np.ndarray, th: np.ndarray, kappa: np.ndarray,
 
 class BatchLastLine:
     def __init__(self, clearance: Clearance, n: int, accel_max: float, period_s: float, lag_s: float,
-                 dt: float, margin_m: float = 0.005):
+                 dt: float, margin_m: float = 0.005, stall_s: float = 0.0, turn_loss: float = TURN_LOSS):
         self.clearance = clearance
-        self.accel_max, self.horizon_s, self.margin = accel_max, period_s + lag_s, margin_m
+        # held through the drive's link stall, traced at the curvatures a slipping base executes (last_line.py)
+        self.accel_max, self.horizon_s, self.margin = accel_max, period_s + lag_s + max(0.0, stall_s), margin_m
+        self.turn_loss = turn_loss
         self.K = int(math.ceil(2.0 * OBSERVE_S / dt)) + 8
         self.ring_t = np.full((n, self.K), math.inf)
         self.ring_x, self.ring_y = np.zeros((n, self.K)), np.zeros((n, self.K))
@@ -40,7 +42,18 @@ class BatchLastLine:
         self.refused = np.zeros(n, np.int64)
 
     def leaves(self, x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``leaves_free_space`` for every robot: True where the stopping arc leaves free space."""
+        """``leaves_free_space`` for every robot: True where a stopping arc leaves free space — the
+        commanded curvature's, then the wider ones of a base that loses part of the turn."""
+        out = self._leaves(x, y, th, v, w)
+        if self.turn_loss > 0.0:
+            for f in (1.0 - 0.5 * self.turn_loss, 1.0 - self.turn_loss):
+                k = np.flatnonzero(~out & (w != 0.0))
+                if k.size == 0:
+                    break
+                out[k] = self._leaves(x[k], y[k], th[k], v[k], w[k] * f)
+        return out
+
+    def _leaves(self, x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
         out = np.zeros(x.shape, bool)
         length = np.abs(v) * self.horizon_s + v * v / (2.0 * self.accel_max)
         c0 = self.clearance(x, y)
