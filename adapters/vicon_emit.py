@@ -57,6 +57,17 @@ class ViconEmitter:
         self.frozen: tuple[float, float, float] | None = None  # the pose every frame repeats once frozen
         fam = socket.AF_INET6 if ":" in dest[0] else socket.AF_INET
         self.sock = socket.socket(fam, socket.SOCK_DGRAM)
+        # a room (robotd demo --robots N): more bodies in every frame, each given by its own truth(),
+        # and the same datagram to every daemon's port — as one Vicon system serves a whole lab
+        self.bodies: list[tuple[str, Callable[[], tuple[float, float, float]]]] = []
+        self.also_to: list[tuple[str, int]] = []
+
+    def add_body(self, name: str, truth: Callable[[], tuple[float, float, float]]) -> None:
+        self.bodies.append((name, truth))
+
+    def add_destination(self, dest: tuple[str, int]) -> None:
+        require_loopback(dest[0])
+        self.also_to.append(dest)
 
     def close(self) -> None:
         self.sock.close()
@@ -91,6 +102,9 @@ class ViconEmitter:
         frame = self.frame_no
         self.frame_no += 1
         objs = [self._object(frame)]
+        for name, truth in self.bodies:
+            x, y, th = truth()
+            objs.append(ViconObject(name, (x * 1000.0, y * 1000.0, 0.0), (0.0, 0.0, th)))
         for i in range(self.f.extra_objects):
             objs.insert(i % 2, ViconObject(f"other{i}", (1000.0 * i, -500.0, 10.0), (0.1, 0.0, 0.3 * i)))
         return build_datagram(frame, objs, extra_items=[(7, b"\x01\x02\x03")] if self.f.extra_objects else [])
@@ -116,6 +130,8 @@ class ViconEmitter:
 
     def _send(self, data: bytes) -> None:
         self.sock.sendto(data, self.dest)
+        for dest in self.also_to:
+            self.sock.sendto(data, dest)
         self.sent += 1
 
     async def run(self, clock: Clock, rate_hz: float, duration_s: float | None = None) -> None:

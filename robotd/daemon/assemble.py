@@ -63,9 +63,31 @@ def build(cfg: Config, speed: float = 1.0, on_progress: Callable[[Progress], Non
                                 drive_kinematics(cfg), frozen=cfg.frozen)
     loop = ControlLoop(cfg.world, cfg.goal, cfg.make_controller(), cfg.limits, source, sink, clock, cfg.loop,
                        on_progress, gate, monitors=monitors)
+    attach_room(loop, cfg)
     loop.telemetry_parts = None
     loop.adapter_shared = ctx.shared  # telemetry.ros2 joins the ROS 2 adapters' session
     return loop
+
+
+def attach_room(loop: ControlLoop, cfg: Config, params=None) -> None:  # noqa: ANN001 — a RoomParams
+    """A robot in a room (the config's ``room:``, or ``params``): the peer tracker, and the monitors
+    that judge the peers (robotd/runtime/monitors/room.py, separation.py). Alone: nothing changes.
+    Before :func:`attach_telemetry`, which subscribes the tracker on the daemon's session."""
+    from robotd.runtime.monitors.motion import MotionParams
+    from robotd.runtime.monitors.room import with_room
+    from robotd.runtime.peers import PeerTracker, room_params
+
+    if params is None:
+        params = room_params(getattr(cfg, "room", None), cfg.world.robot_radius)
+    if params is None or loop.peers is not None:
+        return
+    if not cfg.telemetry.enabled:
+        raise ConfigError("telemetry.enabled", "room.peers needs the bus (the peers' poses come over Zenoh): "
+                                               "set telemetry.enabled: true or remove room:")
+    loop.peers = PeerTracker(params, loop.clock.now)
+    loop.peers.goal = cfg.goal
+    lag = (cfg.motion or MotionParams()).lag_s
+    loop.monitors = with_room(loop.monitors, loop.peers, cfg.goal, cfg.limits.accel_max, 1.0 / cfg.loop.rate_hz, lag)
 
 
 def attach_telemetry(loop: ControlLoop, cfg: Config, say: Callable[[str], None] | None = None) -> None:
@@ -99,6 +121,8 @@ def attach_telemetry(loop: ControlLoop, cfg: Config, say: Callable[[str], None] 
         raise
     attach_stage_telemetry(loop, cfg, with_ros2(loop, ros, bus.publish), 1)
     loop.telemetry_parts = (session, bus, rec, fox)
+    if loop.peers is not None:  # the peers' poses come over this session (robotd/runtime/peers.py)
+        loop.peers.subscribe(session)
 
 
 def ros2_stages(loop: ControlLoop, cfg: Config):  # noqa: ANN201 — a Ros2Stages
@@ -183,6 +207,8 @@ def detach_telemetry(loop: ControlLoop) -> str | None:
         return None
     session, bus, rec, fox = parts
     loop.telemetry_parts = None
+    if loop.peers is not None:
+        loop.peers.close()
     close_ros2_stages(loop)
     if fox is not None:
         fox.stop()

@@ -17,16 +17,14 @@ from dataclasses import replace
 from pathlib import Path
 
 from robotd.config import Config
-from robotd.config.plant import PlantParams, kinematics_options, with_preset
-from robotd.config.schema import ConfigError, Node
+from robotd.config.plant import PlantParams, with_preset
+from robotd.config.schema import ConfigError
 from robotd.daemon import assemble as runtime
-from robotd.plant.mocap import Mocap, SpikeModel
-from robotd.plant.robot import BaseModel, SimRobot
-from robotd.plant.wheels import Kinematics
+from robotd.daemon.rig import attach_demo_telemetry, make_rig, serial_options, start_board, stream_vicon
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
 from robotd_adapters.coroware_mock import MockFirmware
-from robotd_adapters.vicon_emit import Faults, ViconEmitter
+from robotd_adapters.vicon_emit import Faults
 
 
 def demo_plant(cfg: Config) -> PlantParams:
@@ -61,23 +59,15 @@ async def run_demo(cfg: Config, baud: int | None = None, faults: Faults | None =
     if spikes is not None:
         plant = replace(plant, spikes=spikes)
     baud = baud or plant.baud or 19200
-    robot = SimRobot(clock, cfg.start.x, cfg.start.y, cfg.start.theta,
-                     BaseModel(plant.lag_s, plant.slip, plant.latency_s))
-    drive = {k: v for k, v in cfg.drive.items() if k != "type"} if cfg.drive.get("type") == "coroware_serial" else {}
-    rate = plant.mocap_rate_hz or 100.0
-    cfg = replace(cfg, drive={**drive, "type": "coroware_serial", "port": "(mock)", "baud": baud},
-                  pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": cfg.robot_id,
-                               "frame_rate_hz": rate})
-    kin = Kinematics(**kinematics_options(Node({k: v for k, v in cfg.drive.items()
-                                                if k not in ("type", "port", "baud")}, "drive")))
-    mocap = Mocap(robot.pose, plant.noise_m, plant.noise_deg, SpikeModel() if plant.spikes else None,
-                  cfg.sim.seed if plant.seed is None else plant.seed)
-    fw = MockFirmware(robot, kin, baud)
+    rig = make_rig(clock, cfg.start, plant, cfg.sim.seed)
+    robot, mocap, rate = rig.robot, rig.mocap, rig.rate_hz
+    cfg = replace(cfg, pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0", "object": cfg.robot_id,
+                                    "frame_rate_hz": rate})
     server = await _mocap_server(mocap_kind, mocap.pose, cfg.robot_id, faults, clock, rate)
     if server is not None:
         cfg = replace(cfg, pose_source=server.pose_source)
-    await fw.start()
-    cfg = replace(cfg, drive={**cfg.drive, "port": fw.path})
+    fw, drv = await start_board(rig, serial_options(cfg), baud)
+    cfg = replace(cfg, drive=drv)
     try:
         loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
     except BaseException:  # a config the loop refuses (loop.realtime_priority): no pty left open
@@ -87,13 +77,7 @@ async def run_demo(cfg: Config, baud: int | None = None, faults: Faults | None =
         raise
     loop.robot, loop.plant, loop.mocap = robot, plant, mocap
     loop.mocap_server = server  # the emulated NatNet / QTM server (None for Vicon), for tests to talk through
-    if log_dir is not None:
-        tel = replace(cfg.telemetry, log_dir=str(log_dir))
-        try:
-            runtime.attach_telemetry(loop, replace(cfg, telemetry=tel))
-        except ConfigError:  # the usual port is taken (another daemon): a demo can use any
-            runtime.attach_telemetry(loop, replace(cfg, telemetry=replace(tel, listen=("tcp/127.0.0.1:0",))))
-    src = loop.source
+    attach_demo_telemetry(loop, cfg, log_dir)
 
     async def emit() -> None:
         if server is not None:  # natnet / qtm: the server streams to whoever connected
@@ -102,12 +86,7 @@ async def run_demo(cfg: Config, baud: int | None = None, faults: Faults | None =
             finally:
                 server.close()
             return
-        await src.opened.wait()
-        em = ViconEmitter(mocap.pose, cfg.robot_id, ("127.0.0.1", src.bound[1]), faults)
-        try:
-            await em.run(clock, rate)
-        finally:
-            em.close()
+        await stream_vicon([(cfg.robot_id, mocap.pose)], [loop.source], clock, rate, faults)
 
     task = asyncio.ensure_future(emit())
     if on_ready is not None:

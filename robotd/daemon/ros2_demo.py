@@ -18,19 +18,16 @@ from pathlib import Path
 import zenoh
 
 from robotd.config import Config
-from robotd.config.plant import PlantParams, kinematics_options
-from robotd.config.schema import ConfigError, Node
+from robotd.config.plant import PlantParams
+from robotd.config.schema import ConfigError
 from robotd.daemon import assemble as runtime
-from robotd.plant.mocap import Mocap, SpikeModel
-from robotd.plant.robot import BaseModel, SimRobot
-from robotd.plant.wheels import Kinematics
+from robotd.daemon.rig import attach_demo_telemetry, make_rig, serial_options, start_board, stream_vicon
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
 from robotd.telemetry.bus import BusError
 from robotd.telemetry.ros2.graph import Ros2Settings
 from robotd_adapters.coroware_mock import MockFirmware
 from robotd_adapters.ros2_base import MockRos2Base, start_router
-from robotd_adapters.vicon_emit import ViconEmitter
 
 
 def loopback_router(attempts: int = 5) -> tuple[zenoh.Session, str]:
@@ -61,11 +58,8 @@ async def run_ros2_demo(cfg: Config, drive: str, pose: str, on_progress: Callabl
     assert cfg.start is not None
     if spikes is not None:
         plant = replace(plant, spikes=spikes)
-    robot = SimRobot(clock, cfg.start.x, cfg.start.y, cfg.start.theta,
-                     BaseModel(plant.lag_s, plant.slip, plant.latency_s))
-    mocap = Mocap(robot.pose, plant.noise_m, plant.noise_deg, SpikeModel() if plant.spikes else None,
-                  cfg.sim.seed if plant.seed is None else plant.seed)
-    rate = plant.mocap_rate_hz or 100.0
+    rig = make_rig(clock, cfg.start, plant, cfg.sim.seed)
+    robot, mocap, rate = rig.robot, rig.mocap, rig.rate_hz
     router, endpoint = loopback_router()
     ours = replace(cfg.ros2 or Ros2Settings(node=node_name(cfg.robot_id)), connect=(endpoint,), allow_network=False)
     stamped = bool(cfg.drive.get("stamped", True)) if cfg.drive.get("type") == "ros2_twist" else True
@@ -77,38 +71,16 @@ async def run_ros2_demo(cfg: Config, drive: str, pose: str, on_progress: Callabl
         if drive == "ros2":
             drv = {"type": "ros2_twist", "topic": "/cmd_vel", "stamped": stamped}
         else:
-            opts = {k: v for k, v in cfg.drive.items() if k != "type"} if cfg.drive.get("type") == "coroware_serial" \
-                else {}
-            baud = baud or plant.baud or 19200
-            kin = Kinematics(**kinematics_options(Node({k: v for k, v in opts.items() if k not in ("port", "baud")},
-                                                       "drive")))
-            fw = MockFirmware(robot, kin, baud)
-            await fw.start()
-            drv = {**opts, "type": "coroware_serial", "port": fw.path, "baud": baud}
+            fw, drv = await start_board(rig, serial_options(cfg), baud or plant.baud or 19200)
         src = {"type": "ros2_pose", "topic": pose_topic} if pose == "ros2" else \
             {"type": "vicon_udp", "bind": "127.0.0.1:0", "object": cfg.robot_id}
         cfg = replace(cfg, ros2=ours, drive=drv, pose_source=src)
         loop = runtime.build(cfg, clock=clock, on_progress=on_progress, shared={"sim_robot": robot})
         loop.robot, loop.plant, loop.mocap, loop.ros2_base = robot, plant, mocap, base
-        if log_dir is not None:
-            tel = replace(cfg.telemetry, log_dir=str(log_dir))
-            try:
-                runtime.attach_telemetry(loop, replace(cfg, telemetry=tel))
-            except ConfigError:  # the usual port is taken (another daemon): a demo can use any
-                runtime.attach_telemetry(loop, replace(cfg, telemetry=replace(tel, listen=("tcp/127.0.0.1:0",))))
+        attach_demo_telemetry(loop, cfg, log_dir)
         task = None
         if pose != "ros2":
-            source = loop.source
-
-            async def emit() -> None:
-                await source.opened.wait()
-                em = ViconEmitter(mocap.pose, cfg.robot_id, ("127.0.0.1", source.bound[1]))
-                try:
-                    await em.run(clock, rate)
-                finally:
-                    em.close()
-
-            task = asyncio.ensure_future(emit())
+            task = asyncio.ensure_future(stream_vicon([(cfg.robot_id, mocap.pose)], [loop.source], clock, rate))
         if on_ready is not None:
             on_ready(fw, loop)
         try:

@@ -25,6 +25,7 @@ from robotd.runtime.clock import Clock, TickSchedule
 from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, command_cap, command_verdict, default_monitors
 from robotd.runtime.outliers import OutlierGate
+from robotd.runtime.peers import PeerTracker
 from robotd.runtime.priority import LoopPriority
 from robotd.runtime.stats import LoopStats
 from robotd.telemetry.quiet import QuietWindow
@@ -118,6 +119,7 @@ class ControlLoop:
         # the pose consumer's task while the mission runs (a dead one stops the pings)
         self.on_open: Callable[[], None] | None = None
         self.consumer_task: asyncio.Task | None = None
+        self.peers: PeerTracker | None = None  # the room's other robots (runtime/peers.py); None: alone
 
     @property
     def min_clearance(self) -> float:
@@ -228,6 +230,9 @@ class ControlLoop:
         faults = len(getattr(self.sink, "faults", ()))
         drive_ok = bool(getattr(self.sink, "ready", True)) and faults == self._drive_faults
         self._drive_faults = faults
+        peers = self.peers
+        if peers is not None:  # the samples that came since the last tick, before any monitor looks
+            peers.update(now)
         tick = Tick(now, t_mission, pose, self._prev, self._prev_at, drive_ok=drive_ok)
         if pose is not None:
             self.stats.pose_age.add(now - pose.t)
@@ -246,7 +251,10 @@ class ControlLoop:
                 self._holding = verdict.detail
             return None
         self.last_used = pose
-        cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
+        if peers is None:
+            cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
+        else:  # every heard peer as a moving disc in the field (robotd/control/peers.py)
+            cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission, peers=peers.discs(now))
         self._sigma = cmd.sigma
         if cmd.arrived:
             m.finish(State.ARRIVED, "arrived")
@@ -441,7 +449,17 @@ class ControlLoop:
         if self.events:
             t0 = self.t0 if self.t0 is not None else 0.0  # mission time; before the start counts as 0
             out["events"] = [f"t={max(0.0, t - t0):.3f}s {e}" for t, e in self.events]
+        if self.peers is not None:
+            out["room"] = self.room_summary()
         out["stopped"] = self.stop_confirmed_at_end
         # a simulated adapter anywhere means no real robot was driven to this result
         out["simulated"] = bool(getattr(self.source, "simulated", False) or getattr(self.sink, "simulated", False))
         return out
+
+    def room_summary(self) -> dict:
+        """The room as this robot saw it: per peer what was heard, and the smallest separation."""
+        from robotd.runtime.monitors.separation import Separation
+
+        sep = min((m.min_separation for m in self.monitors if isinstance(m, Separation)), default=math.inf)
+        now = self.clock.now()
+        return {"peers": self.peers.diagnostics(now), "min_separation_m": sep if math.isfinite(sep) else None}

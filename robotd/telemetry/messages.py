@@ -54,3 +54,23 @@ def scene_update(world: World, goal: Pose, t_wall: float) -> dict:
                                                  "shaft_diameter": 0.02, "head_length": 0.05, "head_diameter": 0.05,
                                                  "color": _color(1, 0, 0)}]))
     return {"deletions": [], "entities": ents}
+
+
+def pose_from_frame(msg: object) -> tuple[float, float, float, float] | None:
+    """(x, y, θ, wall time) of a :func:`pose_in_frame` message as another daemon published it (the
+    peer tracker reads ``robotd/<peer>/pose/filtered`` with it); None for anything that is not one
+    (a missing field, a non-finite number, a quaternion that is not a rotation): a hostile or
+    garbled sample is dropped, never read as a pose at the origin."""
+    from robotd.telemetry.quaternion import quaternion_yaw
+
+    try:
+        ts, p = msg["timestamp"], msg["pose"]  # type: ignore[index]
+        pos, q = p["position"], p["orientation"]
+        x, y = float(pos["x"]), float(pos["y"])
+        t_wall = float(ts["sec"]) + float(ts["nsec"]) * 1e-9
+        th = quaternion_yaw(float(q["x"]), float(q["y"]), float(q["z"]), float(q["w"]))
+    except (KeyError, TypeError, ValueError, OverflowError):
+        return None
+    if th is None or not all(math.isfinite(v) for v in (x, y, t_wall)):
+        return None
+    return x, y, th, t_wall

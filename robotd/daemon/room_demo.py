@@ -1,0 +1,197 @@
+"""`robotd demo CONFIG --robots N`: several robots in one room, each behind its own daemon loop.
+
+N simulated, hardware-like robots (robotd/daemon/rig.py), each behind its own mock CoroWare board
+on a pseudo-terminal; one Vicon emitter streaming every body in each frame to every daemon's
+vicon_udp port (as one mocap system serves a lab); one loopback Zenoh router; N control loops,
+each with the real vicon_udp source and coroware_serial drive, its own Zenoh session to the router
+(its stages published and recorded as a daemon's are) and a peer tracker subscribed to the others'
+``pose/filtered`` over that router. The robots swap places: robot k drives to where robot k+1
+started, taking its heading.
+
+Why N loops in one process rather than N `robotd run` processes: the demo must know every robot's
+*true* pose (the simulated robots live here, behind the mock boards) to report true errors and the
+true smallest separation; the wire paths a daemon uses (UDP mocap, serial pty, Zenoh through a
+router) are the same either way; and on a small machine one process with one event loop costs
+less than N interpreters. Each loop keeps its own clock, monitors, session and recorder, so what
+one robot knows of another comes only over Zenoh.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from robotd.config import Config
+from robotd.config.plant import PlantParams
+from robotd.config.schema import ConfigError
+from robotd.control.world import Pose
+from robotd.daemon import assemble as runtime
+from robotd.daemon.rig import Rig, attach_demo_telemetry, make_rig, serial_options, start_board, stream_vicon
+from robotd.daemon.ros2_demo import loopback_router
+from robotd.runtime.clock import ScaledClock
+from robotd.runtime.loop import ControlLoop, Progress
+from robotd.runtime.peers import PeerSpec, RoomParams
+from robotd_adapters.coroware_mock import MockFirmware
+
+SWAP_SCALE = 0.6  # the robots start on the ellipse of this share of the room's semi-axes
+TRUTH_EVERY_S = 0.01  # the true separation is sampled this often
+
+
+class RoomClock(ScaledClock):
+    """One clock for every loop, robot and the emitter of the room (one time base for the truth):
+    a loop closes its clock when its mission ends, which here would cancel the other loops' sleeps,
+    so only the demo closes it (:meth:`close_all`), when every loop has ended."""
+
+    def close(self) -> None:
+        pass
+
+    def close_all(self) -> None:
+        super().close()
+
+
+@dataclass
+class RoomRobot:
+    cfg: Config
+    rig: Rig
+    fw: MockFirmware | None = None
+    loop: ControlLoop | None = None
+
+
+@dataclass
+class RoomRun:
+    robots: list[RoomRobot]
+    min_separation_m: float  # smallest true centre distance minus both footprints over the run
+    closest: tuple[str, str] | None  # the pair it was between
+    signal_code: int | None
+
+
+def swap_poses(cfg: Config, n: int) -> list[tuple[Pose, Pose]]:
+    """(start, goal) per robot: n places evenly round an ellipse centred on the room (SWAP_SCALE of its
+    semi-axes), headed anticlockwise along it; robot k's goal is robot k+1's start and heading."""
+    room = cfg.world.room
+    cx, cy = getattr(room, "center", (0.0, 0.0))
+    a, b = (getattr(room, "a", 1.0), getattr(room, "b", 1.0))
+    places = []
+    for k in range(n):
+        u = math.pi / 2 + 2 * math.pi * k / n
+        x, y = cx + SWAP_SCALE * a * math.cos(u), cy + SWAP_SCALE * b * math.sin(u)
+        places.append(Pose(x, y, math.atan2(b * math.cos(u), -a * math.sin(u))))
+    for k, p in enumerate(places):
+        if not cfg.world.in_free_space(p.x, p.y) or cfg.world.clearance(p.x, p.y) < 0.05:
+            raise ConfigError("--robots", f"{n} robots do not fit this room: place {k + 1} "
+                                          f"({p.x:.2f}, {p.y:.2f}) is not in free space")
+    for i in range(n):
+        for j in range(i + 1, n):
+            gap = math.hypot(places[i].x - places[j].x, places[i].y - places[j].y) - 2 * cfg.world.robot_radius
+            if gap < 0.1:
+                raise ConfigError("--robots", f"{n} robots do not fit this room: places {i + 1} and {j + 1} "
+                                              f"are {gap:.2f} m apart (footprints included)")
+    return [(places[k], places[(k + 1) % n]) for k in range(n)]
+
+
+def robot_configs(cfg: Config, n: int, router: str) -> list[Config]:
+    """Each robot's config: its id (``<id>-k``), start and goal, telemetry to the router."""
+    ids = [f"{cfg.robot_id}-{k + 1}" for k in range(n)]
+    tel = replace(cfg.telemetry, mode="client", listen=(), connect=(router,), foxglove=None, allow_network=False)
+    out = []
+    for rid, (start, goal) in zip(ids, swap_poses(cfg, n), strict=True):
+        raw = {**cfg.raw, "robot": {**cfg.raw.get("robot", {}), "id": rid},
+               "start": {"x": start.x, "y": start.y, "theta_deg": math.degrees(start.theta)},
+               "goal": {"x": goal.x, "y": goal.y, "theta_deg": math.degrees(goal.theta)}}
+        out.append(replace(cfg, robot_id=rid, start=start, goal=goal, telemetry=tel, raw=raw))
+    return out
+
+
+def room_of(cfgs: list[Config], k: int, base: RoomParams | None) -> RoomParams:
+    me = cfgs[k]
+    peers = tuple(PeerSpec(c.robot_id, c.world.robot_radius) for i, c in enumerate(cfgs) if i != k)
+    if base is None:
+        return RoomParams(peers, me.world.robot_radius)
+    return replace(base, peers=peers, own_radius_m=me.world.robot_radius)
+
+
+async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
+                        on_progress: Callable[[str, Progress], None] | None = None, log_dir: Path | None = None,
+                        room: RoomParams | None = None) -> RoomRun:
+    """Run the room; every robot's loop has ended when it returns (see the module docstring)."""
+    clock = RoomClock()
+    router, endpoint = loopback_router()
+    cfgs = robot_configs(cfg, n, endpoint)
+    robots: list[RoomRobot] = []
+    tasks: list[asyncio.Task] = []
+    aio = asyncio.get_running_loop()
+    got: list[int] = []
+    try:
+        for k, c in enumerate(cfgs):
+            rig = make_rig(clock, c.start, plant, c.sim.seed + k)
+            rr = RoomRobot(c, rig)
+            robots.append(rr)
+            rr.fw, drv = await start_board(rig, serial_options(c), baud)
+            c = rr.cfg = replace(c, drive=drv, pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0",
+                                                            "object": c.robot_id, "frame_rate_hz": rig.rate_hz})
+            show = (lambda p, rid=c.robot_id: on_progress(rid, p)) if on_progress is not None else None
+            loop = runtime.build(c, clock=clock, on_progress=show, shared={"sim_robot": rig.robot})
+            loop.robot, loop.plant, loop.mocap = rig.robot, plant, rig.mocap
+            rr.loop = loop
+            runtime.attach_room(loop, c, room_of(cfgs, k, room))
+            attach_demo_telemetry(loop, c, log_dir)
+            if loop.telemetry_parts is None:  # no log dir: the bus is still what the peers talk over
+                runtime.attach_telemetry(loop, replace(c, telemetry=replace(c.telemetry, record=False)))
+        bodies = [(r.cfg.robot_id, r.rig.mocap.pose) for r in robots]
+        tasks.append(asyncio.ensure_future(stream_vicon(bodies, [r.loop.source for r in robots], clock,
+                                                        robots[0].rig.rate_hz)))
+        truth = TrueSeparation([(r.cfg.robot_id, r.rig.robot, r.cfg.world.robot_radius) for r in robots])
+        tasks.append(asyncio.ensure_future(truth.run(clock)))
+
+        def on_signal(sig: signal.Signals) -> None:
+            got.append(runtime.SIGNAL_EXIT[sig])
+            for r in robots:
+                r.loop.request_stop("aborted", f"{sig.name} received")
+        for sig in runtime.SIGNAL_EXIT:
+            aio.add_signal_handler(sig, on_signal, sig)
+        try:
+            await asyncio.gather(*(r.loop.run() for r in robots))
+        finally:
+            for sig in runtime.SIGNAL_EXIT:
+                aio.remove_signal_handler(sig)
+        truth.sample()
+    finally:
+        for t in tasks:
+            t.cancel()
+        for r in robots:
+            if r.fw is not None:
+                r.fw.close()
+            if r.loop is not None:
+                r.loop.log_path = runtime.detach_telemetry(r.loop)
+        router.close()
+        clock.close_all()
+    return RoomRun(robots, truth.min_separation, truth.closest, got[0] if got else None)
+
+
+class TrueSeparation:
+    """The smallest true centre distance minus both footprints over the run (the demo's ground truth)."""
+
+    def __init__(self, robots: list[tuple[str, object, float]]):
+        self.robots = robots
+        self.min_separation = math.inf
+        self.closest: tuple[str, str] | None = None
+
+    def sample(self) -> None:
+        poses = [(rid, robot.pose(), r) for rid, robot, r in self.robots]
+        for i in range(len(poses)):
+            for j in range(i + 1, len(poses)):
+                (a, pa, ra), (b, pb, rb) = poses[i], poses[j]
+                sep = math.hypot(pa[0] - pb[0], pa[1] - pb[1]) - ra - rb
+                if sep < self.min_separation:
+                    self.min_separation, self.closest = sep, (a, b)
+
+    async def run(self, clock: ScaledClock) -> None:
+        t = clock.now()
+        while True:
+            self.sample()
+            t += TRUTH_EVERY_S
+            await clock.sleep_until(t)
