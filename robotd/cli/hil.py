@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -246,6 +247,9 @@ def demo(
                                             "ros2 (ros2_twist to a ROS 2-style mock base; docs/ros2.md).")] = "serial",
     pose: Annotated[str, typer.Option(help="The daemon's pose source: vicon (vicon_udp) or ros2 (ros2_pose, "
                                            "PoseStamped from the mock base).")] = "vicon",
+    robots: Annotated[int, typer.Option(help="Robots in the room (2–5): each behind its own daemon loop, mock "
+                                             "board and Zenoh session, one Vicon emitter and one router for all; "
+                                             "they swap places (docs/room.md).")] = 1,
 ) -> None:
     """The daemon's hardware path without hardware, in real time: mock CoroWare firmware on a
     pseudo-terminal and a Vicon-style emitter on loopback (--mocap natnet / qtm: an emulated Motive or
@@ -262,6 +266,8 @@ def demo(
     if mocap not in MOCAPS:
         raise fail(f"--mocap: expected one of {', '.join(MOCAPS)}; got {mocap!r}")
     cfg = with_foxglove(load_config(config, adapters=False), foxglove)  # the demo brings its own adapters
+    if robots != 1:
+        room_demo(cfg, config, robots, baud, out_dir, spikes, as_json, quiet, mocap, drive, pose, hold)
     if hold and not cfg.telemetry.foxglove:
         raise fail("--hold: only with --foxglove (it holds the Foxglove server open)")
     if cfg.start is None:
@@ -321,6 +327,93 @@ def demo(
     if hold and sig is None and summary.get("log"):
         hold_foxglove(cfg, summary["log"])
     raise typer.Exit(code)
+
+
+ROOM_ROBOTS = (2, 5)
+
+
+def room_demo(cfg, config: Path, n: int, baud: int | None, out_dir: Path, spikes: bool | None,  # noqa: ANN001
+              as_json: bool, quiet: bool, mocap: str, drive: str, pose: str, hold: bool) -> None:
+    """`robotd demo CONFIG --robots N` (robotd/daemon/room_demo.py); exits 0 when every robot arrived."""
+    import asyncio
+    from dataclasses import replace
+
+    from robotd.daemon.demo import demo_plant, true_pose_summary, write_serial_log
+    from robotd.daemon.room_demo import run_room_demo
+    from robotd_adapters.serial_port import check_baud
+
+    if not ROOM_ROBOTS[0] <= n <= ROOM_ROBOTS[1]:
+        raise fail(f"--robots: expected {ROOM_ROBOTS[0]} to {ROOM_ROBOTS[1]} (or 1: one robot alone), got {n}")
+    for name, value, alone in (("--mocap", mocap, "vicon"), ("--drive", drive, "serial"), ("--pose", pose, "vicon")):
+        if value != alone:
+            raise fail(f"{name} {value}: the room demo runs {alone} only (drop {name}, or use --robots 1)")
+    if hold:
+        raise fail("--hold: not with --robots (each robot's log can be replayed with `robotd plot`)")
+    if cfg.start is None:
+        raise fail(f"{config}: start: missing (the simulated robots need the room's start poses)")
+    if baud is not None:
+        try:
+            check_baud(baud, "--baud")
+        except ConfigError as e:
+            raise fail(str(e)) from None
+    plant = demo_plant(cfg)
+    if spikes is not None:
+        plant = replace(plant, spikes=spikes)
+    progress = RoomProgress(not quiet)
+    if not quiet:
+        typer.echo(f"robotd: {n} simulated robots in one room: each daemon loop's real vicon_udp and coroware_serial "
+                   "adapters talk to its own mock CoroWare firmware on a pseudo-terminal, one Vicon emulator streams "
+                   "every body, the peers' poses come over a loopback Zenoh router — no hardware is involved", err=True)
+    try:
+        run = asyncio.run(run_room_demo(cfg, n, plant, baud or plant.baud or 19200, on_progress=progress,
+                                        log_dir=out_dir))
+    except ConfigError as e:
+        raise fail(str(e)) from None
+    progress.done()
+    out = []
+    for r in run.robots:
+        s = r.loop.summary()
+        s["robot"] = r.cfg.robot_id
+        s["goal"] = {"x": r.cfg.goal.x, "y": r.cfg.goal.y, "theta_deg": math.degrees(r.cfg.goal.theta)}
+        s["simulated"] = True
+        s.update(true_pose_summary(r.loop, r.cfg.goal))
+        s["log"] = r.loop.log_path
+        stamp = Path(s["log"]).stem.removeprefix(f"{r.cfg.robot_id}-") if s["log"] else None
+        s["serial_log"] = str(write_serial_log(out_dir, r.cfg.robot_id, s, r.fw, stamp))
+        out.append(s)
+    summary = {"robots": out, "min_separation_m": run.min_separation_m,
+               "closest_pair": list(run.closest) if run.closest else None,
+               "arrived": all(s["arrived"] for s in out), "simulated": True}
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        for s in out:
+            typer.echo(f"{s['robot']}: {s['reason']}{' — ' + s['detail'] if 'detail' in s else ''} after "
+                       f"{s['duration_s']:.2f} s; true errors {s['true_position_error_m'] * 100:.2f} cm, "
+                       f"{s['true_heading_error_deg']:.2f}°; wheels "
+                       f"{'stopped' if s['stopped'] else 'NOT CONFIRMED STOPPED'}; log {s['log']}")
+        typer.echo(f"smallest separation {run.min_separation_m:.3f} m (true centre distance minus both footprints"
+                   + (f", {run.closest[0]}–{run.closest[1]})" if run.closest else ")"))
+    code = run.signal_code if run.signal_code is not None else (0 if summary["arrived"] else 1)
+    raise typer.Exit(code)
+
+
+class RoomProgress:
+    """One stderr line for the whole room: each robot's distance to its goal and state."""
+
+    def __init__(self, show: bool):
+        self.show = show and sys.stderr.isatty()
+        self.rows: dict[str, str] = {}
+
+    def __call__(self, rid: str, p) -> None:  # noqa: ANN001 — a Progress
+        self.rows[rid] = f"{rid} {p.distance_m * 100:5.1f} cm {p.state[:24]}"
+        if self.show:
+            sys.stderr.write("\r" + " | ".join(self.rows.values()) + "\x1b[K")
+            sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.show and self.rows:
+            sys.stderr.write("\n")
 
 
 def hold_foxglove(cfg, log_path: str) -> None:  # noqa: ANN001 — Config

@@ -13,7 +13,7 @@ was measured: ``min(cap, age × max(last speed, floor speed))`` — the disc gro
 silent, so a peer whose poses stop is never assumed to have stopped with them.
 
 Thread-safety: Zenoh calls the subscriber on its own threads. The callback only decodes the
-sample and leaves the newest one per peer in a slot under a lock; the tick takes the slots at its
+sample and appends it to its peer's bounded slot under a lock; the tick takes the slots at its
 start (:meth:`update`), so the tracker's state is only ever touched by the loop, and nothing wakes
 the event loop per sample (the ticks' lateness does not depend on how many peers publish).
 
@@ -48,6 +48,7 @@ except ImportError:  # pragma: no cover — until robotd/control/peers.py exists
 
 SPEED_WINDOW_S = 0.1  # the speed estimate: displacement over at least this long (mocap noise is ~1 mm)
 SPEED_KEEP_S = 0.5  # poses older than this leave the speed window
+SLOT_KEEP = 32  # samples of one peer kept between two ticks
 RUNNING_STATES = ("idle", "running")  # mission states in which a peer may move (runtime/mission.py)
 GOAL_GAP_M = 0.02  # the least a peer's disc in the field leaves between itself and the goal
 PARKED_MOVED_M = 0.02  # a parked peer's pose moving this far: it moves after all
@@ -121,9 +122,11 @@ class PeerTracker:
 
     def __init__(self, params: RoomParams, now: Callable[[], float], wall: Callable[[], float] = time.time):
         self.p = params
-        self._now, self._wall = now, wall
+        self._now, self.wall = now, wall  # wall: the clock of the senders' stamps (time.time)
         self.peers: dict[str, PeerState] = {s.id: PeerState(s) for s in params.peers}
-        self._slots: dict[str, tuple[float, float, float, float]] = {}  # newest sample per peer, from Zenoh threads
+        # the samples of each peer since the last tick, from Zenoh threads (the newest SLOT_KEEP: enough for
+        # the speed estimate however slowly the loop ticks, bounded however fast a peer publishes)
+        self._slots: dict[str, deque] = {}
         self._bad: dict[str, int] = {}
         self._states: dict[str, str] = {}
         self._lock = threading.Lock()
@@ -175,11 +178,12 @@ class PeerTracker:
                 self._bad[pid] = self._bad.get(pid, 0) + 1
             return
         x, y, th, t_wall = got
-        t = min(arrived, t_wall - (self._wall() - arrived))
+        t = min(arrived, t_wall - (self.wall() - arrived))
         with self._lock:
-            old = self._slots.get(pid)
-            if old is None or t > old[0]:
-                self._slots[pid] = (t, x, y, th)
+            q = self._slots.get(pid)
+            if q is None:
+                q = self._slots[pid] = deque(maxlen=SLOT_KEEP)
+            q.append((t, x, y, th))
 
     def close(self) -> None:
         for s in self._subs:
@@ -198,11 +202,12 @@ class PeerTracker:
             states, self._states = self._states, {}
         for pid, state in states.items():
             self.peers[pid].parked = state not in RUNNING_STATES
-        for pid, (t, x, y, th) in slots.items():
+        for pid, q in slots.items():
             s = self.peers[pid]
-            if s.parked and math.hypot(x - s.x, y - s.y) > PARKED_MOVED_M:
-                s.parked = False  # a parked peer seen moving is not parked (pushed, or a new mission)
-            s.take(t, x, y, th)
+            for t, x, y, th in sorted(q):  # reordered on the way: oldest first (take keeps the newest)
+                if s.parked and math.hypot(x - s.x, y - s.y) > PARKED_MOVED_M:
+                    s.parked = False  # a parked peer seen moving is not parked (pushed, or a new mission)
+                s.take(t, x, y, th)
         for pid, n in bad.items():
             self.peers[pid].dropped += n
 
