@@ -128,20 +128,6 @@ def test_a_parked_peer_stops_growing_and_moves_again_when_seen_moving():
     assert not tr.peers["r2"].parked
 
 
-def test_a_peer_on_the_goal_leaves_the_goal_outside_the_fields_disc():
-    tr = PeerTracker(params(), now=lambda: 0.0, wall=lambda: 0.0)
-    tr.goal = Pose(0.0, 0.0, 0.0)
-    tr.offer("r2", (0.36, 0.0, 0.0, 0.0))  # its disc (0.35 m) reaches within 1 cm of the goal
-    tr.update()
-    (d,) = tr.discs(0.0)
-    assert d.radius == pytest.approx(0.36 - 0.02)  # shrunk: the goal stays 2 cm outside
-    tr.offer("r2", (0.25, 0.0, 0.0, 0.0))  # closer than the footprints: not a usable obstacle
-    tr._now = lambda: 1.0
-    tr.offer("r2", (0.25, 0.0, 0.0, 1.0))
-    tr.update()
-    assert tr.discs(1.0) == []
-
-
 # --- the separation monitor ----------------------------------------------------------------------
 def sep_tick(tr: PeerTracker, x: float, y: float, th: float = 0.0, now: float = 1.0) -> Tick:
     return Tick(now, now, PoseSample(now, x, y, th), (0.0, 0.0))
@@ -200,7 +186,7 @@ def stale_peer_run(room: bool) -> tuple[float, float, dict]:
     base = load(ROOT / "configs" / "lab-s3.yaml")
     cfg = replace(base, start=Pose(-1.2, 0.6, 0.0), goal=Pose(1.2, 0.6, 0.0), pose_source={"type": "sim"},
                   drive={"type": "mock"}, telemetry=replace(base.telemetry, enabled=False),
-                  loop=replace(base.loop, mission_timeout_s=30.0))
+                  loop=replace(base.loop, mission_timeout_s=12.0))
     clock = VirtualClock()
     loop = assemble.build(cfg, clock=clock)
     robot = loop.source.robot
@@ -240,8 +226,10 @@ def test_a_peer_whose_poses_stop_is_held_off_where_it_may_be_not_where_it_was_la
     worst, reach, s = stale_peer_run(room=True)
     assert reach > 0.0, f"the robot came within {-reach:.3f} m inside where the silent peer may have been"
     assert worst > 0.0
-    events = " ".join(s.get("events", []))
-    assert "peer r2" in events, s  # it held (or refused commands) because of the peer, and said so
-    assert s["arrived"] or s["reason"] in ("blocked", "timeout"), s
+    # the field and the braking envelope keep it off the peer's growing disc (it never hears from the
+    # peer again: it cannot arrive, its goal lies in the disc); a monitor that stepped in names the peer
+    assert not s["arrived"] and s["reason"] in ("blocked", "timeout"), s
+    held = [e for e in s.get("events", []) if "separation" in e or "room:" in e]
+    assert all("peer r2" in e for e in held), held
     if s["reason"] == "blocked":
         assert "peer r2" in s["detail"]

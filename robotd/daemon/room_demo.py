@@ -34,7 +34,7 @@ from robotd.daemon.rig import Rig, attach_demo_telemetry, make_rig, serial_optio
 from robotd.daemon.ros2_demo import loopback_router
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
-from robotd.runtime.peers import PeerSpec, RoomParams
+from robotd.runtime.peers import PeerSpec, RoomParams, room_params
 from robotd_adapters.coroware_mock import MockFirmware
 
 SWAP_SCALE = 0.6  # the robots start on the ellipse of this share of the room's semi-axes
@@ -93,30 +93,48 @@ def swap_poses(cfg: Config, n: int) -> list[tuple[Pose, Pose]]:
     return [(places[k], places[(k + 1) % n]) for k in range(n)]
 
 
+def room_robots(cfg: Config, n: int) -> list[tuple[str, Pose, Pose]]:
+    """(id, start, goal) of every robot: the config's room (this robot and its ``room.peers`` with their
+    starts and goals, e.g. configs/lab-s3-room.yaml) when it has n robots, else ``<id>-k`` on
+    :func:`swap_poses`."""
+    room = getattr(cfg, "room", None)
+    if room is not None and len(room.peers) + 1 == n and cfg.start is not None \
+            and all(p.start is not None and p.goal is not None for p in room.peers):
+        return [(cfg.robot_id, cfg.start, cfg.goal), *((p.id, p.start, p.goal) for p in room.peers)]
+    if room is not None and room.peers:
+        raise ConfigError("--robots", f"{cfg.path} has a room of {len(room.peers) + 1} robots"
+                                      + ("" if all(p.start and p.goal for p in room.peers)
+                                         else " (not every peer has a start and a goal)")
+                                      + f"; run it with --robots {len(room.peers) + 1}, or a config without room:")
+    return [(f"{cfg.robot_id}-{k + 1}", s, g) for k, (s, g) in enumerate(swap_poses(cfg, n))]
+
+
 def robot_configs(cfg: Config, n: int, router: str) -> list[Config]:
-    """Each robot's config: its id (``<id>-k``), start and goal, telemetry to the router."""
-    ids = [f"{cfg.robot_id}-{k + 1}" for k in range(n)]
+    """Each robot's config: its id, start and goal, telemetry to the router (its room: :func:`room_of`)."""
     tel = replace(cfg.telemetry, mode="client", listen=(), connect=(router,), foxglove=None, allow_network=False)
     out = []
-    for rid, (start, goal) in zip(ids, swap_poses(cfg, n), strict=True):
+    for rid, start, goal in room_robots(cfg, n):
         raw = {**cfg.raw, "robot": {**cfg.raw.get("robot", {}), "id": rid},
                "start": {"x": start.x, "y": start.y, "theta_deg": math.degrees(start.theta)},
                "goal": {"x": goal.x, "y": goal.y, "theta_deg": math.degrees(goal.theta)}}
-        out.append(replace(cfg, robot_id=rid, start=start, goal=goal, telemetry=tel, raw=raw))
+        raw.pop("room", None)
+        out.append(replace(cfg, robot_id=rid, start=start, goal=goal, telemetry=tel, raw=raw, room=None))
     return out
 
 
-def room_of(cfgs: list[Config], k: int, base: RoomParams | None) -> RoomParams:
+def room_of(cfg: Config, cfgs: list[Config], k: int) -> RoomParams:
+    """Robot k's room: every other robot, with the config's room settings (defaults without one)."""
     me = cfgs[k]
     peers = tuple(PeerSpec(c.robot_id, c.world.robot_radius) for i, c in enumerate(cfgs) if i != k)
+    base = room_params(getattr(cfg, "room", None), me.world.robot_radius)
     if base is None:
         return RoomParams(peers, me.world.robot_radius)
-    return replace(base, peers=peers, own_radius_m=me.world.robot_radius)
+    return replace(base, peers=peers)
 
 
 async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
                         on_progress: Callable[[str, Progress], None] | None = None, log_dir: Path | None = None,
-                        room: RoomParams | None = None) -> RoomRun:
+                        ) -> RoomRun:
     """Run the room; every robot's loop has ended when it returns (see the module docstring)."""
     clock = RoomClock()
     router, endpoint = loopback_router()
@@ -137,7 +155,7 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
             loop = runtime.build(c, clock=clock, on_progress=show, shared={"sim_robot": rig.robot})
             loop.robot, loop.plant, loop.mocap = rig.robot, plant, rig.mocap
             rr.loop = loop
-            runtime.attach_room(loop, c, room_of(cfgs, k, room))
+            runtime.attach_room(loop, c, room_of(cfg, cfgs, k))
             attach_demo_telemetry(loop, c, log_dir)
             if loop.telemetry_parts is None:  # no log dir: the bus is still what the peers talk over
                 runtime.attach_telemetry(loop, replace(c, telemetry=replace(c.telemetry, record=False)))

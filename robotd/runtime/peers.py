@@ -9,8 +9,10 @@ heard peer, centred on its last pose, of radius
     own footprint + peer footprint + margin + growth(age, speed)
 
 where ``growth`` (:meth:`RoomParams.growth`) covers how far the peer may have gone since the pose
-was measured: ``min(cap, age × max(last speed, floor speed))`` — the disc grows while the peer is
-silent, so a peer whose poses stop is never assumed to have stopped with them.
+was measured: ``min(cap, age × max(last speed, floor speed))`` (``room.stale_growth``) — the disc
+grows while the peer is silent, so a peer whose poses stop is never assumed to have stopped with
+them. A peer whose daemon announced the end of its mission (``robotd/<id>/mission``: the loop
+publishes the final state after its wheels' stop) is *parked*: no growth until it is seen moving.
 
 Thread-safety: Zenoh calls the subscriber on its own threads. The callback only decodes the
 sample and appends it to its peer's bounded slot under a lock; the tick takes the slots at its
@@ -34,23 +36,15 @@ from dataclasses import dataclass, field
 
 import msgspec
 
+from robotd.control.peers import PassRule, PeerDisc, StaleGrowth, discs_from_states
+from robotd.control.peers import PeerState as PeerAt
 from robotd.telemetry.bus import key
 from robotd.telemetry.messages import pose_from_frame
-
-try:  # the maths side of the contract (room-core): discs the field and the clearance take
-    from robotd.control.peers import PeerDisc
-except ImportError:  # pragma: no cover — until robotd/control/peers.py exists
-    @dataclass(frozen=True)
-    class PeerDisc:  # type: ignore[no-redef]
-        x: float
-        y: float
-        radius: float
 
 SPEED_WINDOW_S = 0.1  # the speed estimate: displacement over at least this long (mocap noise is ~1 mm)
 SPEED_KEEP_S = 0.5  # poses older than this leave the speed window
 SLOT_KEEP = 32  # samples of one peer kept between two ticks
 RUNNING_STATES = ("idle", "running")  # mission states in which a peer may move (runtime/mission.py)
-GOAL_GAP_M = 0.02  # the least a peer's disc in the field leaves between itself and the goal
 PARKED_MOVED_M = 0.02  # a parked peer's pose moving this far: it moves after all
 
 
@@ -62,23 +56,20 @@ class PeerSpec:
 
 @dataclass(frozen=True)
 class RoomParams:
-    """What the daemon needs of the config's ``room:`` section (defaults as documented in docs/room.md)."""
+    """What the daemon needs of the config's ``room:`` section (robotd/config/room.py; docs/room.md)."""
 
     peers: tuple[PeerSpec, ...]
     own_radius_m: float
     margin_m: float = 0.05
     peer_timeout_s: float = 0.3
-    growth_floor_mps: float = 0.1  # a peer last seen still may start moving: its disc grows at least this fast
-    growth_speed_factor: float = 1.0
-    growth_cap_m: float = 1.0
+    stale_growth: StaleGrowth = field(default_factory=StaleGrowth)
     unknown_peer: str = "hold"  # hold | refuse
     separation_hold_m: float = 0.1
-    priority: str | None = None
+    pass_rule: PassRule | None = field(default_factory=PassRule)
 
     def growth(self, age_s: float, speed_mps: float) -> float:
         """How far a peer may have moved since a pose ``age_s`` old, last seen at ``speed_mps``."""
-        return min(self.growth_cap_m, max(0.0, age_s) * max(self.growth_speed_factor * speed_mps,
-                                                            self.growth_floor_mps))
+        return self.stale_growth.margin(age_s, speed_mps)
 
 
 @dataclass
@@ -131,7 +122,6 @@ class PeerTracker:
         self._states: dict[str, str] = {}
         self._lock = threading.Lock()
         self._subs: list = []
-        self.goal = None  # this robot's goal (a Pose): the field's discs leave it outside (see discs)
 
     # --- from Zenoh's threads ----------------------------------------------------
     def subscribe(self, session) -> None:  # noqa: ANN001 — a zenoh.Session
@@ -227,26 +217,13 @@ class PeerTracker:
         return PeerDisc(s.x, s.y, r)
 
     def discs(self, now: float) -> list[PeerDisc]:
-        """One disc per heard peer: both footprints + margin + the growth of its pose's age — for the
-        field, whose goal must lie outside every obstacle: a disc that covers the goal (a peer on or
-        near it; the room monitor holds us off it) shrinks to leave the goal ``GOAL_GAP_M`` outside,
-        and drops out of the field if that would cut into the footprints (the separation monitor
-        still judges it)."""
-        out = []
-        g = self.goal
-        for s in self.peers.values():
-            if not s.known:
-                continue
-            d = self.disc(s, now)
-            if g is not None:
-                to_goal = math.hypot(s.x - g.x, s.y - g.y)
-                if to_goal - GOAL_GAP_M < d.radius:
-                    r = to_goal - GOAL_GAP_M
-                    if r <= self.p.own_radius_m + s.spec.radius_m:
-                        continue
-                    d = PeerDisc(d.x, d.y, r)
-            out.append(d)
-        return out
+        """One disc per heard peer: both footprints + margin + the growth of its pose's age (a parked
+        peer none), by the function ``robotd sim`` on a room uses too (robotd/control/peers.py). The
+        controller cuts them for the field so that none holds the robot or its goal."""
+        p = self.p
+        return discs_from_states([PeerAt(s.spec.id, s.x, s.y, now if s.parked else s.t, s.speed, s.spec.radius_m)
+                                  for s in self.peers.values() if s.known], now, p.own_radius_m, p.margin_m,
+                                 p.stale_growth)
 
     def heard(self) -> Iterable[PeerState]:
         return (s for s in self.peers.values() if s.known)
@@ -261,17 +238,10 @@ class PeerTracker:
                       "speed_mps": round(s.speed, 4)} for pid, s in self.peers.items()}
 
 
-def room_params(room, own_radius: float) -> RoomParams | None:  # noqa: ANN001 — the config's room section
+def room_params(room, own_radius: float) -> RoomParams | None:  # noqa: ANN001 — a config.room.RoomConfig
     """The daemon's view of the config's ``room:`` section (None: the robot is alone)."""
-    if room is None:
+    if room is None or not room.peers:
         return None
-    peers = tuple(PeerSpec(str(getattr(p, "id", None) or p["id"]),
-                           float(getattr(p, "radius_m", None) if hasattr(p, "radius_m") else p["radius_m"]))
-                  for p in getattr(room, "peers", ()) or ())
-    if not peers:
-        return None
-    kw = {}
-    for name in ("margin_m", "peer_timeout_s", "unknown_peer", "separation_hold_m", "priority"):
-        if getattr(room, name, None) is not None:
-            kw[name] = getattr(room, name)
-    return RoomParams(peers, own_radius, **kw)
+    return RoomParams(tuple(PeerSpec(p.id, p.radius_m) for p in room.peers), own_radius, room.margin_m,
+                      room.peer_timeout_s, room.stale_growth, room.unknown_peer, room.separation_hold_m,
+                      room.pass_rule)
