@@ -85,6 +85,7 @@ def attach_room(loop: ControlLoop, cfg: Config, params=None) -> None:  # noqa: A
         raise ConfigError("telemetry.enabled", "room.peers needs the bus (the peers' poses come over Zenoh): "
                                                "set telemetry.enabled: true or remove room:")
     loop.peers = PeerTracker(params, loop.clock.now)
+    loop.robot_id = cfg.robot_id
     loop.controller.in_room(cfg.robot_id, params.pass_rule)  # the priority and pass rules (control/peers.py)
     lag = (cfg.motion or MotionParams()).lag_s
     loop.monitors = with_room(loop.monitors, loop.peers, cfg.goal, cfg.limits.accel_max, 1.0 / cfg.loop.rate_hz, lag)

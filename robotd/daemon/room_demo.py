@@ -143,6 +143,7 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
     tasks: list[asyncio.Task] = []
     aio = asyncio.get_running_loop()
     got: list[int] = []
+    fox = None
     try:
         for k, c in enumerate(cfgs):
             rig = make_rig(clock, c.start, plant, c.sim.seed + k)
@@ -159,6 +160,7 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
             attach_demo_telemetry(loop, c, log_dir)
             if loop.telemetry_parts is None:  # no log dir: the bus is still what the peers talk over
                 runtime.attach_telemetry(loop, replace(c, telemetry=replace(c.telemetry, record=False)))
+        fox = room_foxglove(cfg, robots)
         bodies = [(r.cfg.robot_id, r.rig.mocap.pose) for r in robots]
         tasks.append(asyncio.ensure_future(stream_vicon(bodies, [r.loop.source for r in robots], clock,
                                                         robots[0].rig.rate_hz)))
@@ -178,6 +180,8 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
                 aio.remove_signal_handler(sig)
         truth.sample()
     finally:
+        if fox is not None:
+            fox.stop()
         for t in tasks:
             t.cancel()
         for r in robots:
@@ -188,6 +192,21 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
         router.close()
         clock.close_all()
     return RoomRun(robots, truth.min_separation, truth.closest, got[0] if got else None)
+
+
+def room_foxglove(cfg: Config, robots: list[RoomRobot]):  # noqa: ANN201 — a FoxgloveBridge or None
+    """With ``--foxglove``: one live view of the whole room — every robot's streams (its scene with its
+    goal, its poses, its ``room`` footprint and the discs it sees), relayed from the router."""
+    if not cfg.telemetry.foxglove:
+        return None
+    from robotd.telemetry.foxglove import FoxgloveBridge, robot_topics
+
+    session = robots[0].loop.telemetry_parts[0]
+    fox = FoxgloveBridge(session, cfg.telemetry.foxglove, [t for r in robots for t in robot_topics(r.cfg.robot_id)])
+    import sys
+
+    print(f"foxglove: {fox.url} (open it in Foxglove: Open connection → Foxglove WebSocket)", file=sys.stderr)
+    return fox
 
 
 class TrueSeparation:

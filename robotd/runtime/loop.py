@@ -35,6 +35,7 @@ from robotd.telemetry.stages import StageTelemetry
 # timer that ends the sleep wakes up to ~1 ms late, and the spin covers that (runtime/clock.py).
 QUIET_LEAD_S = 0.0005
 
+ROOM_EVERY = 10  # ticks between two `room` scenes (10 Hz at 100 Hz: enough to watch, light on the bus)
 FLOOD_POSES = 100  # poses between two ticks beyond which the pose consumer yields to the event loop
 
 
@@ -120,6 +121,8 @@ class ControlLoop:
         self.on_open: Callable[[], None] | None = None
         self.consumer_task: asyncio.Task | None = None
         self.peers: PeerTracker | None = None  # the room's other robots (runtime/peers.py); None: alone
+        self._discs: list = []  # the peers' discs of the last commanding tick (the `room` stream shows them)
+        self.robot_id = ""  # named in the `room` stream's entities (set with the peers)
 
     @property
     def min_clearance(self) -> float:
@@ -254,7 +257,8 @@ class ControlLoop:
         if peers is None:
             cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
         else:  # every heard peer as a moving disc in the field (robotd/control/peers.py)
-            cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission, peers=peers.discs(now))
+            self._discs = peers.discs(now)
+            cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission, peers=self._discs)
         self._sigma = cmd.sigma
         if cmd.arrived:
             m.finish(State.ARRIVED, "arrived")
@@ -381,6 +385,8 @@ class ControlLoop:
             self._published_state = state
             outcome = self.outcome() if self.mission.done else {}  # the numbers the summary gives
             tel.mission(now, t, state, self.mission.reason, self.mission.detail, **outcome)
+        if self.peers is not None and k % ROOM_EVERY == 0 and self.latest is not None:
+            tel.room(now, self.robot_id, self.latest, self.world.robot_radius, self._discs)
         tel.periodic(now, st.summary, self.counters)
 
     def counters(self) -> dict:

@@ -56,6 +56,19 @@ def scene_update(world: World, goal: Pose, t_wall: float) -> dict:
     return {"deletions": [], "entities": ents}
 
 
+def room_update(robot_id: str, x: float, y: float, radius: float, discs, t_wall: float) -> dict:  # noqa: ANN001
+    """A robot in a room (the ``room`` stream): its footprint at its pose (blue), and each peer's disc
+    as this robot's field and envelope see it — both footprints + margin + stale growth, around the
+    peer's last pose (orange). Every robot's goal is in its own ``scene``."""
+    circle = [(math.cos(2 * math.pi * k / 48), math.sin(2 * math.pi * k / 48)) for k in range(48)]
+    foot = [(x + radius * c, y + radius * s) for c, s in circle]
+    ents = [_entity(f"{robot_id}/footprint", t_wall, lines=[_loop(foot, _color(0.12, 0.47, 0.71), 0.01)])]
+    ents.append(_entity(f"{robot_id}/peers", t_wall, lines=[
+        _loop([(d.x + d.radius * c, d.y + d.radius * s) for c, s in circle], _color(1.0, 0.5, 0.05, 0.8), 0.006)
+        for d in discs]))
+    return {"deletions": [], "entities": ents}
+
+
 def pose_from_frame(msg: object) -> tuple[float, float, float, float] | None:
     """(x, y, θ, wall time) of a :func:`pose_in_frame` message as another daemon published it (the
     peer tracker reads ``robotd/<peer>/pose/filtered`` with it); None for anything that is not one

@@ -23,6 +23,8 @@ diagnostics               robotd.Diagnostics      events and 1 Hz counters
 status                    robotd.Status           1 Hz from `robotd serve` (idle or not)
 config                    robotd.MissionConfig    as each mission starts, then 1 Hz: config
                                                   (YAML) and goal; recorders store it as metadata
+room                      foxglove.SceneUpdate    in a room, 10 Hz: the robot's footprint at its
+                                                  pose, the peers' discs as it sees them
 ========================  ======================  =====================================
 """
 
@@ -144,6 +146,7 @@ STREAMS: dict[str, dict] = {
     "diagnostics": DIAGNOSTICS,
     "status": STATUS,
     "config": MISSION_CONFIG,
+    "room": SCENE_UPDATE,
 }
 
 

@@ -70,6 +70,11 @@ class StageTelemetry:
                               "goal": [self.goal.x, self.goal.y, math.degrees(self.goal.theta)],
                               **{k: v for k, v in outcome.items() if v is not None}}, self.wall(now))
 
+    def room(self, now: float, robot_id: str, pose: PoseSample, radius: float, discs) -> None:  # noqa: ANN001
+        """In a room: this robot's footprint and the peers' discs it sees (messages.room_update)."""
+        w = self.wall(now)
+        self.emit("room", messages.room_update(robot_id, pose.x, pose.y, radius, discs, w), w)
+
     def scene(self, t_wall: float) -> dict:
         """The scene is fixed for a mission: built once, re-stamped each time."""
         if self._scene is None:
