@@ -249,7 +249,7 @@ def demo(
                                            "PoseStamped from the mock base).")] = "vicon",
     robots: Annotated[int, typer.Option(help="Robots in the room (2–5): each behind its own daemon loop, mock "
                                              "board and Zenoh session, one Vicon emitter and one router for all; "
-                                             "they swap places (docs/room.md).")] = 1,
+                                             "they swap places (docs/room-daemon.md).")] = 1,
 ) -> None:
     """The daemon's hardware path without hardware, in real time: mock CoroWare firmware on a
     pseudo-terminal and a Vicon-style emitter on loopback (--mocap natnet / qtm: an emulated Motive or

@@ -56,7 +56,7 @@ class PeerSpec:
 
 @dataclass(frozen=True)
 class RoomParams:
-    """What the daemon needs of the config's ``room:`` section (robotd/config/room.py; docs/room.md)."""
+    """What the daemon needs of the config's ``room:`` section (robotd/config/room.py; docs/room-daemon.md)."""
 
     peers: tuple[PeerSpec, ...]
     own_radius_m: float
