@@ -233,3 +233,43 @@ def test_a_peer_whose_poses_stop_is_held_off_where_it_may_be_not_where_it_was_la
     assert all("peer r2" in e for e in held), held
     if s["reason"] == "blocked":
         assert "peer r2" in s["detail"]
+
+
+# --- the room monitor: a peer never heard, a goal a peer stands on, blocked ------------------------------
+def wait_tick(now: float, x: float = 0.0, y: float = 0.0) -> Tick:
+    return Tick(now, now, PoseSample(now, x, y, 0.0), (0.0, 0.0))
+
+
+def test_a_peer_never_heard_holds_the_mission_or_refuses_it_saying_which():
+    from robotd.runtime.monitors.room import PeerWait
+
+    tr = PeerTracker(params(), now=lambda: 0.0, wall=lambda: 0.0)
+    v = PeerWait(tr, Pose(1.0, 0.0, 0.0)).check(wait_tick(5.0))
+    assert v.state is None and "robotd/r2/pose/filtered" in v.detail and "unknown_peer: hold" in v.detail
+    tr = PeerTracker(params(unknown_peer="refuse"), now=lambda: 0.0, wall=lambda: 0.0)
+    w = PeerWait(tr, Pose(1.0, 0.0, 0.0))
+    assert w.check(wait_tick(0.0)).state is None  # the subscriptions' first peer_timeout_s
+    v = w.check(wait_tick(0.31))
+    assert v.state is State.ABORTED and v.reason == "refused" and "r2" in v.detail
+    tr.offer("r2", (3.0, 0.0, 0.0, 0.0))
+    tr.update()
+    assert w.check(wait_tick(0.32)) is None  # heard: the mission goes on
+
+
+def test_near_a_goal_a_peer_stands_on_the_wheels_hold_and_a_stall_there_is_blocked_naming_it():
+    from robotd.runtime.monitors.room import PeerStall, PeerWait
+    from robotd.runtime.monitors.stall import Stall
+
+    tr = PeerTracker(params(), now=lambda: 0.0, wall=lambda: 0.0)
+    goal = Pose(1.0, 0.0, 0.0)
+    tr.offer("r2", (1.05, 0.0, 0.0, 0.0))
+    tr.offer_state("r2", "arrived")  # parked on our goal
+    tr.update()
+    w = PeerWait(tr, goal)
+    assert w.check(wait_tick(0.0, -1.0)) is None  # far off: it goes on (the envelope stops it at the disc)
+    v = w.check(wait_tick(0.0, 0.55))
+    assert v.state is None and "inside peer r2's disc" in v.detail
+    stall = PeerStall.wrap(Stall(goal, window_s=1.0), tr, w)
+    verdicts = [stall.check(wait_tick(0.01 * k, 0.55)) for k in range(200)]
+    ended = [v for v in verdicts if v is not None]
+    assert ended and ended[0].reason == "blocked" and "peer r2 is on the goal" in ended[0].detail

@@ -374,7 +374,8 @@ def room_demo(cfg, config: Path, n: int, baud: int | None, out_dir: Path, spikes
     for r in run.robots:
         s = r.loop.summary()
         s["robot"] = r.cfg.robot_id
-        s["goal"] = {"x": r.cfg.goal.x, "y": r.cfg.goal.y, "theta_deg": math.degrees(r.cfg.goal.theta)}
+        s["start"], s["goal"] = ({"x": p.x, "y": p.y, "theta_deg": math.degrees(p.theta)}
+                                 for p in (r.cfg.start, r.cfg.goal))
         s["simulated"] = True
         s.update(true_pose_summary(r.loop, r.cfg.goal))
         s["log"] = r.loop.log_path
