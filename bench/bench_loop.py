@@ -34,6 +34,53 @@ from soak import steal_ms  # noqa: E402 — bench/ is on the path when this runs
 ROOT = Path(__file__).resolve().parent.parent
 
 
+PEER_RADIUS = 0.05
+PEER_ORBIT_M = 0.88  # the peers circle the sim room (radius 1) outside its obstacle, far from the goal
+
+
+class RoomPeers:
+    """N peers on one Zenoh session (listening on a free loopback port the daemon connects to), each
+    publishing robotd/peerK/pose/filtered at 100 Hz from a thread, circling at 0.3 m/s."""
+
+    def __init__(self, n: int):
+        import socket
+        import threading
+
+        from robotd.telemetry.bus import Bus, BusSettings, open_session
+        from robotd.telemetry.messages import pose_in_frame
+
+        with socket.socket() as sk:
+            sk.bind(("127.0.0.1", 0))
+            port = sk.getsockname()[1]
+        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.session = open_session(BusSettings(listen=(self.endpoint,)))
+        self.buses = [Bus(self.session, f"peer{i}") for i in range(n)]
+        self._stop = threading.Event()
+
+        def run() -> None:
+            import math
+
+            t0 = time.monotonic()
+            k = 0
+            while not self._stop.is_set():
+                t = time.monotonic() - t0
+                for i, b in enumerate(self.buses):
+                    a = 2 * math.pi * i / n + 0.3 * t / PEER_ORBIT_M
+                    b.publish("pose/filtered", pose_in_frame(PEER_ORBIT_M * math.cos(a), PEER_ORBIT_M * math.sin(a),
+                                                             a + math.pi / 2, time.time()))
+                k += 1
+                self._stop.wait(max(0.0, t0 + 0.01 * k - time.monotonic()))
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(5)
+        for b in self.buses:
+            b.close()
+        self.session.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
@@ -43,7 +90,11 @@ def main() -> None:
     ap.add_argument("--telemetry", action="store_true", help="publish on Zenoh and record MCAP, as `robotd run` does")
     ap.add_argument("--timer", choices=("timerfd", "asyncio"), default="timerfd",
                     help="how the clock's sleeps end: the kernel timer (default) or the asyncio fallback")
+    ap.add_argument("--peers", type=int, default=0,
+                    help="a room of N peers circling the room, each publishing pose/filtered at 100 Hz over Zenoh "
+                         "(implies --telemetry): the peer tracker, the separation monitor and the field's discs")
     args = ap.parse_args()
+    args.telemetry = args.telemetry or args.peers > 0
     cfg = config.load(ROOT / "configs" / "sim.yaml")
     cfg = replace(
         cfg,
@@ -62,6 +113,14 @@ def main() -> None:
 
         tmp = tempfile.TemporaryDirectory()
         cfg = replace(cfg, telemetry=replace(cfg.telemetry, log_dir=tmp.name, listen=("tcp/127.0.0.1:0",)))
+        peers = None
+        if args.peers:
+            peers = RoomPeers(args.peers)
+            cfg = replace(cfg, telemetry=replace(cfg.telemetry, connect=(peers.endpoint,)))
+            from robotd.runtime.peers import PeerSpec, RoomParams
+
+            runtime.attach_room(loop, cfg, RoomParams(tuple(PeerSpec(f"peer{i}", PEER_RADIUS) for i in
+                                                            range(args.peers)), cfg.world.robot_radius))
         runtime.attach_telemetry(loop, cfg)
     load0, st0 = os.getloadavg()[0], steal_ms()
     r0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
@@ -74,6 +133,9 @@ def main() -> None:
     r1, w1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     load1, st1 = os.getloadavg()[0], steal_ms()
     if tmp is not None:
+        if args.peers:
+            s_room = loop.summary().get("room")
+            peers.stop()
         runtime.detach_telemetry(loop)
         tmp.cleanup()
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -91,6 +153,9 @@ def main() -> None:
     s["overrun_fraction"] = s["overruns"] / max(s["ticks"], 1)
     s["event_loop"] = "uvloop" if args.uvloop else "asyncio"
     s["telemetry"] = bool(args.telemetry)
+    if args.peers:
+        s["peers"] = args.peers
+        s["peer_samples_heard"] = sum(p["heard"] for p in s_room["peers"].values())
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()}, indent=1))
 
 

@@ -60,7 +60,7 @@ def room_update(robot_id: str, x: float, y: float, radius: float, discs, t_wall:
     """A robot in a room (the ``room`` stream): its footprint at its pose (blue), and each peer's disc
     as this robot's field and envelope see it — both footprints + margin + stale growth, around the
     peer's last pose (orange). Every robot's goal is in its own ``scene``."""
-    circle = [(math.cos(2 * math.pi * k / 48), math.sin(2 * math.pi * k / 48)) for k in range(48)]
+    circle = [(math.cos(2 * math.pi * k / 32), math.sin(2 * math.pi * k / 32)) for k in range(32)]
     foot = [(x + radius * c, y + radius * s) for c, s in circle]
     ents = [_entity(f"{robot_id}/footprint", t_wall, lines=[_loop(foot, _color(0.12, 0.47, 0.71), 0.01)])]
     ents.append(_entity(f"{robot_id}/peers", t_wall, lines=[
