@@ -159,6 +159,8 @@ class Server:
                 return self._refuse("start", "config", str(e))
             runtime.attach_stage_telemetry(loop, cfg, runtime.with_ros2(loop, ros, self.bus.publish),
                                            self.missions + 1)
+            if loop.peers is not None:  # a room: this mission's peer tracker on the daemon's session
+                loop.peers.subscribe(self.bus.session)
         self.current, self.goal = loop, cfg.goal
         self.missions += 1
         if self.service is not None:
@@ -173,6 +175,8 @@ class Server:
             await loop.run()
         finally:
             runtime.close_ros2_stages(loop)
+            if loop.peers is not None:
+                loop.peers.close()
             self.last = loop.summary()
             self.current = None
             s = self.last
