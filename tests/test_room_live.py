@@ -122,8 +122,14 @@ def test_a_parked_peer_stops_growing_and_moves_again_when_seen_moving():
     tr.offer_state("r2", "arrived")
     tr.update()
     assert tr.discs(10.0)[0].radius == pytest.approx(2 * R + 0.05)
+    tr.offer_state("r2", "banana")  # a garbled state never parks nor unparks
+    tr.update()
+    assert tr.peers["r2"].parked
     tr._now = lambda: 10.0
     tr.offer("r2", (1.1, 0.0, 0.0, 10.0))
+    tr.update()
+    assert not tr.peers["r2"].parked
+    tr.offer_state("r2", "banana")
     tr.update()
     assert not tr.peers["r2"].parked
 
@@ -273,3 +279,26 @@ def test_near_a_goal_a_peer_stands_on_the_wheels_hold_and_a_stall_there_is_block
     verdicts = [stall.check(wait_tick(0.01 * k, 0.55)) for k in range(200)]
     ended = [v for v in verdicts if v is not None]
     assert ended and ended[0].reason == "blocked" and "peer r2 is on the goal" in ended[0].detail
+
+
+class FakeSample:
+    """What a Zenoh subscriber hands the callback: only ``payload.to_bytes()`` is read."""
+
+    def __init__(self, data: bytes):
+        self.payload = self
+        self._data = data
+
+    def to_bytes(self) -> bytes:
+        return self._data
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200) | json_values.map(lambda v: __import__("json").dumps(v).encode()))
+def test_hostile_bytes_on_a_peers_keys_are_counted_never_raised_never_a_pose(data):
+    tr = PeerTracker(params(), now=lambda: 0.0, wall=lambda: 0.0)
+    tr._callback("r2")(FakeSample(data))  # what Zenoh's thread calls: it must not raise
+    tr._mission_callback("r2")(FakeSample(data))
+    tr.update()
+    s = tr.peers["r2"]
+    assert not s.known or all(math.isfinite(v) for v in (s.x, s.y, s.theta))
+    assert not s.parked or b'"state"' in data  # only a real final state parks a peer

@@ -45,6 +45,7 @@ SPEED_WINDOW_S = 0.1  # the speed estimate: displacement over at least this long
 SPEED_KEEP_S = 0.5  # poses older than this leave the speed window
 SLOT_KEEP = 32  # samples of one peer kept between two ticks
 RUNNING_STATES = ("idle", "running")  # mission states in which a peer may move (runtime/mission.py)
+ENDED_STATES = ("arrived", "aborted", "faulted")  # a mission that ended: its wheels' stop was awaited
 PARKED_MOVED_M = 0.02  # a parked peer's pose moving this far: it moves after all
 
 
@@ -191,7 +192,11 @@ class PeerTracker:
             bad, self._bad = self._bad, {}
             states, self._states = self._states, {}
         for pid, state in states.items():
-            self.peers[pid].parked = state not in RUNNING_STATES
+            if state in ENDED_STATES:
+                self.peers[pid].parked = True
+            elif state in RUNNING_STATES:
+                self.peers[pid].parked = False
+            # anything else (a garbled or forged state) changes nothing: never parks a peer
         for pid, q in slots.items():
             s = self.peers[pid]
             for t, x, y, th in sorted(q):  # reordered on the way: oldest first (take keeps the newest)
