@@ -2,7 +2,8 @@
 
 N simulated, hardware-like robots (robotd/daemon/rig.py), each behind its own mock CoroWare board
 on a pseudo-terminal; one Vicon emitter streaming every body in each frame to every daemon's
-vicon_udp port (as one mocap system serves a lab); one loopback Zenoh router; N control loops,
+vicon_udp port (as one mocap system serves a lab) — these stand-ins for hardware on a thread and
+event loop of their own (:class:`Bench`); one loopback Zenoh router; N control loops,
 each with the real vicon_udp source and coroware_serial drive, its own Zenoh session to the router
 (its stages published and recorded as a daemon's are) and a peer tracker subscribed to the others'
 ``pose/filtered`` over that router. The robots swap places: robot k drives to where robot k+1
@@ -21,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import math
 import signal
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -30,21 +32,32 @@ from robotd.config.plant import PlantParams
 from robotd.config.schema import ConfigError
 from robotd.control.world import Pose
 from robotd.daemon import assemble as runtime
-from robotd.daemon.rig import Rig, attach_demo_telemetry, make_rig, serial_options, start_board, stream_vicon
+from robotd.daemon.rig import Rig, attach_demo_telemetry, make_rig, serial_options, start_board
 from robotd.daemon.ros2_demo import loopback_router
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.loop import ControlLoop, Progress
 from robotd.runtime.peers import PeerSpec, RoomParams, room_params
 from robotd_adapters.coroware_mock import MockFirmware
+from robotd_adapters.vicon_emit import ViconEmitter
 
 SWAP_SCALE = 0.6  # the robots start on the ellipse of this share of the room's semi-axes
 TRUTH_EVERY_S = 0.01  # the true separation is sampled this often
 
 
 class RoomClock(ScaledClock):
-    """One clock for every loop, robot and the emitter of the room (one time base for the truth):
-    a loop closes its clock when its mission ends, which here would cancel the other loops' sleeps,
-    so only the demo closes it (:meth:`close_all`), when every loop has ended."""
+    """One time base for every loop, robot and the emitter of the room (``t0``: another RoomClock's,
+    for the bench's thread, whose event loop needs a clock of its own). A loop closes its clock when
+    its mission ends, which here would cancel the other loops' sleeps, so only the demo closes it
+    (:meth:`close_all`), when every loop has ended."""
+
+    def __init__(self, t0: float | None = None):
+        super().__init__()
+        if t0 is not None:
+            self._t0 = t0
+
+    @property
+    def t0(self) -> float:
+        return self._t0
 
     def close(self) -> None:
         pass
@@ -132,28 +145,92 @@ def room_of(cfg: Config, cfgs: list[Config], k: int) -> RoomParams:
     return replace(base, peers=peers)
 
 
+class Bench:
+    """The room's hardware stand-ins — the simulated robots, their mock boards, the Vicon emitter and
+    the true-separation sampler — on a thread and event loop of their own, as hardware runs beside
+    the daemons, not inside them: N loops' ticks never delay a board's reply or a mocap frame (the
+    boards answer within their own timing; the drive's reply timeout judges them as it would a real
+    one). Everything that touches a simulated robot runs on this thread until :meth:`stop`."""
+
+    def __init__(self, t0: float):
+        self.aio = asyncio.new_event_loop()
+        self.clock = RoomClock(t0)
+        self.thread = threading.Thread(target=self._run, name="robotd-room-bench", daemon=True)
+        self.tasks: list[asyncio.Task] = []
+        self.boards: list[MockFirmware] = []
+        self.thread.start()
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self.aio)
+        self.aio.run_forever()
+
+    def call(self, coro, timeout: float = 30.0):  # noqa: ANN001, ANN201 — a coroutine and its result
+        return asyncio.run_coroutine_threadsafe(coro, self.aio).result(timeout)
+
+    async def board(self, rig: Rig, opts: dict, baud: int) -> tuple[MockFirmware, dict]:
+        fw, drv = await start_board(rig, opts, baud)
+        self.boards.append(fw)
+        return fw, drv
+
+    async def start(self, bodies: list, ports: list[int], rate_hz: float, truth: TrueSeparation) -> None:
+        (name, pose), rest = bodies[0], bodies[1:]
+        em = ViconEmitter(pose, name, ("127.0.0.1", ports[0]))
+        for other, p in rest:
+            em.add_body(other, p)
+        for port in ports[1:]:
+            em.add_destination(("127.0.0.1", port))
+
+        async def emit() -> None:
+            try:
+                await em.run(self.clock, rate_hz)
+            finally:
+                em.close()
+        self.tasks += [asyncio.ensure_future(emit()), asyncio.ensure_future(truth.run(self.clock))]
+
+    async def _close(self) -> None:
+        for t in self.tasks:
+            t.cancel()
+        await asyncio.gather(*self.tasks, return_exceptions=True)
+        for fw in self.boards:
+            fw.close()
+        self.clock.close_all()
+
+    def stop(self) -> None:
+        if self.thread.is_alive():
+            try:
+                self.call(self._close())
+            finally:
+                self.aio.call_soon_threadsafe(self.aio.stop)
+                self.thread.join(10)
+        if not self.aio.is_running():
+            self.aio.close()
+
+
 async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
                         on_progress: Callable[[str, Progress], None] | None = None, log_dir: Path | None = None,
                         ) -> RoomRun:
     """Run the room; every robot's loop has ended when it returns (see the module docstring)."""
     clock = RoomClock()
-    router, endpoint = loopback_router()
-    cfgs = robot_configs(cfg, n, endpoint)
+    bench = Bench(clock.t0)
+    router = None
     robots: list[RoomRobot] = []
-    tasks: list[asyncio.Task] = []
     aio = asyncio.get_running_loop()
     got: list[int] = []
     fox = None
+    truth = None
     try:
+        router, endpoint = loopback_router()
+        cfgs = robot_configs(cfg, n, endpoint)
         for k, c in enumerate(cfgs):
-            rig = make_rig(clock, c.start, plant, c.sim.seed + k)
+            rig = make_rig(bench.clock, c.start, plant, c.sim.seed + k)
             rr = RoomRobot(c, rig)
             robots.append(rr)
-            rr.fw, drv = await start_board(rig, serial_options(c), baud)
+            rr.fw, drv = await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(
+                bench.board(rig, serial_options(c), baud), bench.aio))
             c = rr.cfg = replace(c, drive=drv, pose_source={"type": "vicon_udp", "bind": "127.0.0.1:0",
                                                             "object": c.robot_id, "frame_rate_hz": rig.rate_hz})
             show = (lambda p, rid=c.robot_id: on_progress(rid, p)) if on_progress is not None else None
-            loop = runtime.build(c, clock=clock, on_progress=show, shared={"sim_robot": rig.robot})
+            loop = runtime.build(c, clock=clock, on_progress=show, shared={})
             loop.robot, loop.plant, loop.mocap = rig.robot, plant, rig.mocap
             rr.loop = loop
             runtime.attach_room(loop, c, room_of(cfg, cfgs, k))
@@ -161,11 +238,16 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
             if loop.telemetry_parts is None:  # no log dir: the bus is still what the peers talk over
                 runtime.attach_telemetry(loop, replace(c, telemetry=replace(c.telemetry, record=False)))
         fox = room_foxglove(cfg, robots)
-        bodies = [(r.cfg.robot_id, r.rig.mocap.pose) for r in robots]
-        tasks.append(asyncio.ensure_future(stream_vicon(bodies, [r.loop.source for r in robots], clock,
-                                                        robots[0].rig.rate_hz)))
         truth = TrueSeparation([(r.cfg.robot_id, r.rig.robot, r.cfg.world.robot_radius) for r in robots])
-        tasks.append(asyncio.ensure_future(truth.run(clock)))
+        bodies = [(r.cfg.robot_id, r.rig.mocap.pose) for r in robots]
+
+        async def start_mocap() -> None:  # once every daemon's source has bound its port
+            for r in robots:
+                await r.loop.source.opened.wait()
+            ports = [r.loop.source.bound[1] for r in robots]
+            await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(
+                bench.start(bodies, ports, robots[0].rig.rate_hz, truth), bench.aio))
+        mocap_task = asyncio.ensure_future(start_mocap())
 
         def on_signal(sig: signal.Signals) -> None:
             got.append(runtime.SIGNAL_EXIT[sig])
@@ -176,22 +258,23 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
         try:
             await asyncio.gather(*(r.loop.run() for r in robots))
         finally:
+            mocap_task.cancel()
             for sig in runtime.SIGNAL_EXIT:
                 aio.remove_signal_handler(sig)
-        truth.sample()
     finally:
         if fox is not None:
             fox.stop()
-        for t in tasks:
-            t.cancel()
+        bench.stop()  # the robots stand still from here: their true poses are read after
+        if truth is not None:
+            truth.sample()
         for r in robots:
-            if r.fw is not None:
-                r.fw.close()
             if r.loop is not None:
                 r.loop.log_path = runtime.detach_telemetry(r.loop)
-        router.close()
+        if router is not None:
+            router.close()
         clock.close_all()
-    return RoomRun(robots, truth.min_separation, truth.closest, got[0] if got else None)
+    return RoomRun(robots, truth.min_separation if truth else math.inf, truth.closest if truth else None,
+                   got[0] if got else None)
 
 
 def room_foxglove(cfg: Config, robots: list[RoomRobot]):  # noqa: ANN201 — a FoxgloveBridge or None
