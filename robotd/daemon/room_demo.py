@@ -20,6 +20,7 @@ one robot knows of another comes only over Zenoh.
 from __future__ import annotations
 
 import asyncio
+import gc
 import math
 import signal
 import threading
@@ -255,9 +256,17 @@ async def run_room_demo(cfg: Config, n: int, plant: PlantParams, baud: int,
                 r.loop.request_stop("aborted", f"{sig.name} received")
         for sig in runtime.SIGNAL_EXIT:
             aio.add_signal_handler(sig, on_signal, sig)
+        # N loops share one collector: each loop's start (a full collection, then freeze) and end (unfreeze)
+        # would stall the others' ticks and the bench's boards for up to ~0.3 s — longer than a drive's
+        # reply timeout. One collection and freeze for the whole room here, no automatic collections
+        # while the loops run (a daemon, one loop per process, keeps its own freeze: runtime/loop.py)
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         try:
             await asyncio.gather(*(r.loop.run() for r in robots))
         finally:
+            gc.enable()
             mocap_task.cancel()
             for sig in runtime.SIGNAL_EXIT:
                 aio.remove_signal_handler(sig)
