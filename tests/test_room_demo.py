@@ -13,8 +13,9 @@ from mcap.reader import make_reader
 
 def test_three_robots_swap_places_and_arrive_on_their_true_poses(tmp_path):
     p = robotd("demo", "lab-s3", "--robots", "3", "--json", "--quiet", "--out-dir", str(tmp_path), timeout=300)
-    assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)  # one JSON object
+    assert p.returncode == 0, [(r["robot"], r["reason"], r.get("detail"), r["loop"]["lateness_p99_ms"])
+                               for r in d["robots"]]
     robots = d["robots"]
     assert [r["robot"] for r in robots] == ["corobot-1", "corobot-2", "corobot-3"]
     for k, r in enumerate(robots):
