@@ -4,7 +4,8 @@ ticks of N loops sharing one process.
 
     python bench/bench_room_demo.py [--runs 5] [--robots 3] [--config lab-s3]
 
-Each run is a real-time demo (~25 s for three robots on lab-s3); runs are sequential.
+Each run is a real-time demo (~25 s for three robots on lab-s3); runs are sequential. The machine's
+load shows in the lateness: run it alone.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def main() -> None:
             e, h = r["true_position_error_m"] * 100, r["true_heading_error_deg"]
             good &= r["arrived"] and e <= 1.0 and h <= 1.0
             rows.append(f"{r['robot']} {r['reason']} {e:.2f} cm {h:.2f}° in {r['duration_s']:.1f} s "
-                        f"(lateness p99 {r['loop']['lateness_p99_ms']:.2f} ms)")
+                        f"(lateness p99 {r['loop']['lateness_p99_ms']:.2f} ms)"
+                        + ("" if r["arrived"] else f" [{r.get('detail', '')[:100]}]"))
         ok += good
         print(f"run {k + 1}: exit {p.returncode}, min separation {d['min_separation_m']:.3f} m, {wall:.0f} s wall; "
               + "; ".join(rows), flush=True)
