@@ -158,6 +158,9 @@ def test_separation_faults_on_contact_holds_when_a_peer_closes_and_refuses_comma
     assert mon.check(sep_tick(tr, 0.0, 0.0, now=2.0)) is None
     assert mon.command(sep_tick(tr, 0.0, 0.0, now=2.0), 0.2, 0.0) is not None  # towards it: refused
     assert mon.command(sep_tick(tr, 0.0, 0.0, math.pi, now=2.0), 0.2, 0.0) is None  # away: allowed
+    # edging past it: closing at 0.2·cos 80° = 0.035 m/s, under the 0.05 m gap per second
+    assert mon.command(sep_tick(tr, 0.0, 0.0, math.radians(80), now=2.0), 0.2, 0.0) is None
+    assert mon.command(sep_tick(tr, 0.0, 0.0, math.radians(60), now=2.0), 0.2, 0.0) is not None  # 0.1 m/s
     assert mon.command(sep_tick(tr, 0.0, 0.0, now=2.0), 0.0, 1.0) is None  # turning on the spot
     tr._now = tr.wall = lambda: 2.01
     tr.offer("r2", (0.29, 0.0, 0.0, 2.01))

@@ -9,10 +9,12 @@ own pose and command it:
   minus both footprints, minus how far the peer may have moved since its pose — the tracker's
   growth) and the peer is closing on us (its estimated velocity towards us above ``CLOSING_MPS``):
   stopping is what we can do, and a peer that stops too cannot hit us;
-- **refuses a command** (the wheels held this tick, like the last line) that moves us towards a
-  peer inside that distance, or whose stopping arc (``L = |v|·(period + lag) + v²/(2·accel_max)``,
-  as the last line's) would reach where the peer may be — unless the arc gets no nearer than we
-  are. Moving away, or turning on the spot, is always allowed, so a held robot can back off.
+- **refuses a command** (the wheels held this tick, like the last line) that closes on a peer
+  inside that distance faster than the gap / ``CLOSE_IN_S`` (two robots passing side by side may
+  still edge past each other, ever slower as the gap shrinks), or whose stopping arc
+  (``L = |v|·(period + lag) + v²/(2·accel_max)``, as the last line's) would reach where the peer
+  may be — unless the arc gets no nearer than we are. Moving away, or turning on the spot, is
+  always allowed, so a held robot can back off.
 
 A stale peer keeps its last pose with a growing margin, so a peer whose poses stop while it moves
 on is held off where it may be, not where it was last seen.
@@ -28,6 +30,7 @@ from robotd.runtime.monitors.last_line import arc_point
 from robotd.runtime.peers import PeerState, PeerTracker
 
 CLOSING_MPS = 0.02  # a closing speed below this is mocap noise (1 mm over a 0.1 s window is 0.01 m/s)
+CLOSE_IN_S = 1.0  # inside the hold distance a command may close the gap no faster than gap / this
 ARC_SAMPLES = 8  # points along the stopping arc checked against each peer
 
 
@@ -88,8 +91,9 @@ class Separation:
             d = math.hypot(s.x - p.x, s.y - p.y)
             towards = v * ((s.x - p.x) * math.cos(p.theta) + (s.y - p.y) * math.sin(p.theta)) / d if d > 0 else 0.0
             why = None
-            if here < self.hold_m and towards > 0.0:
-                why = f"peer {s.spec.id} {max(here, 0.0):.3f} m away (room.separation_hold_m {self.hold_m:g})"
+            if here < self.hold_m and towards > max(CLOSING_MPS, here / CLOSE_IN_S):
+                why = (f"closing at {towards:.2f} m/s on peer {s.spec.id} {max(here, 0.0):.3f} m away "
+                       f"(room.separation_hold_m {self.hold_m:g})")
             elif here <= length:  # the stopping arc may reach the peer's disc: walk it
                 grow = here - self.tracker.separation(s, p.x, p.y)  # −growth
                 for k in range(1, ARC_SAMPLES + 1):
