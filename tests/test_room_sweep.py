@@ -75,7 +75,8 @@ def test_a_seeded_slice_of_two_robot_swaps():
 
 
 @pytest.mark.parametrize("args, field", [(["--room", "1"], "--room"), (["--room", "3", "--sets", "0"], "--sets"),
-                                         (["--room", "2", "--plant", "warp"], "--plant")])
+                                         (["--room", "2", "--plant", "warp"], "--plant"),
+                                         (["--room", "2", "--plant", "hardware"], "--plant")])
 def test_cli_refuses_bad_room_options(args, field, tmp_path):
     r = subprocess.run([sys.executable, "-m", "robotd", "sweep", "configs/lab-s3-room.yaml", *args, "--json",
                         "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=120)

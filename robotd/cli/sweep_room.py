@@ -25,9 +25,12 @@ def sweep_room(cfg: Config, config: Path, robots: int, sets: int, plant: str, du
     if not 1 <= sets <= 100_000:
         raise fail(f"--sets: expected 1 to 100000 sets, got {sets}; e.g. --sets 2000")
     try:
-        make_plant(plant, cfg)
+        stepped = make_plant(plant, cfg)
     except KeyError as e:
         raise fail(f"--plant: {e.args[0]}; use --plant ideal") from None
+    if stepped is None:  # an event-driven plant (hardware): its batch loop runs one robot per start
+        raise fail(f"--plant: the room sweep runs on the ideal plant only, not {plant}; use --plant ideal, "
+                   f"or `robotd sim ROOM_CONFIG --plant {plant}` for one set")
     base = out_dir / f"sweep-room{robots}-{cfg.robot_id}-{stamp()}"
     try:
         base.mkdir(parents=True, exist_ok=True)
