@@ -26,6 +26,7 @@ from robotd.runtime.mission import Mission, State
 from robotd.runtime.monitors import FreeSpace, Monitor, Stall, Tick, command_cap, command_verdict, default_monitors
 from robotd.runtime.monitors.last_line import LastLine
 from robotd.runtime.outliers import OutlierGate
+from robotd.runtime.peers import PeerTracker
 from robotd.runtime.priority import LoopPriority
 from robotd.runtime.stats import LoopStats
 from robotd.telemetry.quiet import QuietWindow
@@ -35,6 +36,7 @@ from robotd.telemetry.stages import StageTelemetry
 # timer that ends the sleep wakes up to ~1 ms late, and the spin covers that (runtime/clock.py).
 QUIET_LEAD_S = 0.0005
 
+ROOM_EVERY = 10  # ticks between two `room` scenes (10 Hz at 100 Hz: enough to watch, light on the bus)
 FLOOD_POSES = 100  # poses between two ticks beyond which the pose consumer yields to the event loop
 
 
@@ -119,6 +121,9 @@ class ControlLoop:
         # the pose consumer's task while the mission runs (a dead one stops the pings)
         self.on_open: Callable[[], None] | None = None
         self.consumer_task: asyncio.Task | None = None
+        self.peers: PeerTracker | None = None  # the room's other robots (runtime/peers.py); None: alone
+        self._discs: list = []  # the peers' discs of the last commanding tick (the `room` stream shows them)
+        self.robot_id = ""  # named in the `room` stream's entities (set with the peers)
 
     @property
     def min_clearance(self) -> float:
@@ -234,6 +239,9 @@ class ControlLoop:
         faults = len(getattr(self.sink, "faults", ()))
         drive_ok = bool(getattr(self.sink, "ready", True)) and faults == self._drive_faults
         self._drive_faults = faults
+        peers = self.peers
+        if peers is not None:  # the samples that came since the last tick, before any monitor looks
+            peers.update(now)
         tick = Tick(now, t_mission, pose, self._prev, self._prev_at, drive_ok=drive_ok)
         if pose is not None:
             self.stats.pose_age.add(now - pose.t)
@@ -252,7 +260,11 @@ class ControlLoop:
                 self._holding = verdict.detail
             return None
         self.last_used = pose
-        cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
+        if peers is None:
+            cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission)
+        else:  # every heard peer as a moving disc in the field (robotd/control/peers.py)
+            self._discs = peers.discs(now)
+            cmd = self.controller.compute(pose.x, pose.y, pose.theta, t_mission, peers=self._discs)
         self._sigma = cmd.sigma
         if cmd.arrived:
             m.finish(State.ARRIVED, "arrived")
@@ -379,6 +391,8 @@ class ControlLoop:
             self._published_state = state
             outcome = self.outcome() if self.mission.done else {}  # the numbers the summary gives
             tel.mission(now, t, state, self.mission.reason, self.mission.detail, **outcome)
+        if self.peers is not None and k % ROOM_EVERY == 0 and self.latest is not None:
+            tel.room(now, self.robot_id, self.latest, self.world.robot_radius, self._discs)
         tel.periodic(now, st.summary, self.counters)
 
     def counters(self) -> dict:
@@ -447,7 +461,17 @@ class ControlLoop:
         if self.events:
             t0 = self.t0 if self.t0 is not None else 0.0  # mission time; before the start counts as 0
             out["events"] = [f"t={max(0.0, t - t0):.3f}s {e}" for t, e in self.events]
+        if self.peers is not None:
+            out["room"] = self.room_summary()
         out["stopped"] = self.stop_confirmed_at_end
         # a simulated adapter anywhere means no real robot was driven to this result
         out["simulated"] = is_simulated(self.source) or is_simulated(self.sink)
         return out
+
+    def room_summary(self) -> dict:
+        """The room as this robot saw it: per peer what was heard, and the smallest separation."""
+        from robotd.runtime.monitors.separation import Separation
+
+        sep = min((m.min_separation for m in self.monitors if isinstance(m, Separation)), default=math.inf)
+        now = self.clock.now()
+        return {"peers": self.peers.diagnostics(now), "min_separation_m": sep if math.isfinite(sep) else None}
