@@ -23,17 +23,15 @@ FACING_TABLE = "1.35,-0.1,180"  # 0.75 m from the table's edge, facing it
 FIELDS = ("left_channel", "sign_1", "sign_2", "wheel_diameter_m", "track_multiplier")
 FLAGS = {"left_channel": "--left-channel", "sign_1": "--sign-1", "sign_2": "--sign-2",
          "wheel_diameter_m": "--wheel-diameter", "track_multiplier": "--track-multiplier"}
-# (name, start, the board's truth, the fields the fault names). Where the two differ the fault is
-# honest about what the motion so far can tell: a robot that has only turned (the lab start turns
-# first) cannot show swapped channels apart from both signs inverted, so both are named; a fault
-# that trips before the robot has driven forward names the wiring, not yet the wheel scales.
-# The issue asks < 5 cm of motion everywhere; the issue's own robot (one sign inverted: the capped
-# turn comes out as 0.17 m/s forward) still moves ~8 cm before the symptom is sure (was 17 cm at
-# 0.94 m/s into the table): its bound says so.
+# (name, start, the board's truth, the fields the fault names, the largest motion allowed). The
+# speed probe (monitors/earned.py) drives a known v, then a known ω, before any real speed: its
+# fitted map tells every wiring apart and measures both scales, so the fault names exactly the
+# fields that differ, within the issue's 5 cm.
 CASES = [
-    ("swapped, lab start", LAB, {"left_channel": 2}, {"left_channel", "sign_1", "sign_2"}, 0.05),
+    ("swapped, lab start", LAB, {"left_channel": 2}, {"left_channel"}, 0.05),
     ("issue's robot facing the table", FACING_TABLE, {"sign_2": 1, "wheel_diameter_m": 0.12,
-                                                      "track_multiplier": 1.0}, {"sign_2"}, 0.10),
+                                                      "track_multiplier": 1.0},
+     {"sign_2", "wheel_diameter_m", "track_multiplier"}, 0.05),
     ("both signs, wheels 2x, lab start", LAB, {"sign_1": -1, "sign_2": 1, "wheel_diameter_m": 0.2},
      {"sign_1", "sign_2", "wheel_diameter_m"}, 0.05),
 ]

@@ -91,3 +91,35 @@ def corrected_channels(A: np.ndarray, left_c: int, s1_c: int, s2_c: int) -> tupl
         if np.allclose(board @ encode(left, s1, s2), np.eye(2)):
             return left, s1, s2
     raise ValueError("wiring is not a signed permutation")
+
+
+def fitted_drive(fit: Fit, kin) -> dict:  # noqa: ANN001 — plant.wheels.Kinematics (the configured drive's)
+    """The drive fields a fit says the board really has: left_channel, sign_1, sign_2,
+    wheel_diameter_m (from the fitted ticks per metre) and track_multiplier (from the fitted half-track)."""
+    left, s1, s2 = corrected_channels(fit.wiring, kin.left_channel, kin.sign_1, kin.sign_2)
+    wheel = kin.ticks_per_rev * kin.pid_period_s / (math.pi * fit.ticks_per_m) if math.isfinite(fit.ticks_per_m) \
+        else math.nan
+    mult = 2.0 * fit.half_track_m / kin.track_width_m if math.isfinite(fit.half_track_m) else math.nan
+    return {"left_channel": left, "sign_1": s1, "sign_2": s2, "wheel_diameter_m": wheel, "track_multiplier": mult}
+
+
+def differing_fields(fit: Fit, kin, wheel_tolerance: float, track_range: tuple[float, float],  # noqa: ANN001
+                     scales: tuple[bool, bool] = (True, True)) -> list[str]:
+    """"drive.FIELD old → new" for every field whose fitted value contradicts the configured one:
+    the wiring fields exactly, the wheel diameter beyond ``wheel_tolerance`` (relative), the track
+    multiplier outside ``track_range`` × the configured one. ``scales`` (wheel, track): whether the
+    motion fitted excited what each scale is judged from (forward motion; forward and turning)."""
+    got = fitted_drive(fit, kin)
+    fields = []
+    if got["left_channel"] != kin.left_channel:
+        fields.append(f"drive.left_channel {kin.left_channel} → {got['left_channel']}")
+    for name in ("sign_1", "sign_2"):
+        if got[name] != getattr(kin, name):
+            fields.append(f"drive.{name} {getattr(kin, name):+d} → {got[name]:+d}")
+    wheel, mult = got["wheel_diameter_m"], got["track_multiplier"]
+    if scales[0] and math.isfinite(wheel) and abs(wheel / kin.wheel_diameter_m - 1.0) > wheel_tolerance:
+        fields.append(f"drive.wheel_diameter_m {kin.wheel_diameter_m:g} → ~{wheel:.3g}")
+    lo, hi = track_range
+    if scales[1] and math.isfinite(mult) and not lo <= mult / kin.track_multiplier <= hi:
+        fields.append(f"drive.track_multiplier {kin.track_multiplier:g} → ~{mult:.3g}")
+    return fields

@@ -1,42 +1,294 @@
-"""Speed is earned: until the motion monitor has seen the robot do what it was told — forward and
-turning, ``monitors.motion.earn_s`` each — every command is scaled down (curvature kept) so that
-an axis not yet shown stays at most ``earn_v`` m/s or ``earn_omega`` rad/s. A mis-wired drive or
-wrong wheel geometry then shows at a crawl, and the motion monitor stops it within centimetres
-instead of after a lunge at full speed.
+"""Speed is earned: before the drive is trusted with real speed, a short *probe* measures what it
+does with a known forward command and a known turn, and the mission is stopped as soon as the
+measured map from commanded to observed (v, ω) is confidently not the one the config describes.
+
+The probe (docs/safety.md "Speed is earned"), from the first command of a mission:
+
+1. forward: ``(±v_p, 0)`` for ``T`` (v_p = earn_v / 2; T = earn_s + lag_s), the way the controller
+   wants to go unless the free distance that way is too short for it and the other way is longer;
+2. turn: ``(0, ±ω_p)`` for ``T`` (ω_p = 0.6·earn_omega, the controller's turn direction) — or only
+   0.3·earn_omega when step 1 showed no forward motion: on a drive with one sign inverted a turn
+   command drives the robot forward, and the small turn keeps that translation short;
+3. the poses of both steps are fitted to the lagged commands, s(t) = a + M_v·E_v(t) + M_ω·E_ω(t)
+   for the path length s and the heading θ (E the commands through a first-order lag: the configured
+   ``monitors.motion.lag_s`` unless another of 0–0.4 s leaves a residual 10 % smaller), giving the
+   2×2 map M. With the configured drive's
+   kinematics M goes through the 8-wiring fit shared with `robotd calibrate`
+   (robotd/runtime/wiring.py) and every field whose fitted value differs is named with the value
+   to set; without them M is compared with the identity.
+
+Distance: on every wiring and any wheel/track scale k ≤ 2 the probe moves at most
+k·v_p·T (step 1; lag only delays that distance) or k·(0.3·earn_omega)·h·T (step 2 when step 1
+showed no forward motion; h the configured half-track) — 3.5 cm and 3 cm with the defaults.
+
+After the probe the cap lifts, and a drive measured faster than commanded (within the wheel
+tolerance) has its forward speed clipped to v_max / gain, so the true speed stays within the limits.
+When the probe cannot conclude (the last line refused it, poses missing) the old cap stays: each
+axis at most ``earn_v`` / ``earn_omega`` until the motion monitor's windows agree, and a command is
+further scaled so that k·(|v| + |ω|·h) ≤ v_max — the fastest the wheels can move the robot under
+any signed mixing of the two channels and a scale k ≤ 2 (|v_true| ≤ k·(|c_left| + |c_right|)/2
+with |c| ≤ |v| + |ω|·h).
 """
 
 from __future__ import annotations
 
-from robotd.runtime.monitors.base import Tick, Verdict
-from robotd.runtime.monitors.motion import MotionMonitor
+import math
+
+import numpy as np
+
+from robotd.control.angles import wrap
+from robotd.control.envelope import trace
+from robotd.runtime.mission import State
+from robotd.runtime.monitors.base import Tick, Verdict, end
+from robotd.runtime.monitors.motion import TRACK_RANGE, WHEEL_TOLERANCE, MotionMonitor, Segment
+from robotd.runtime.wiring import differing_fields, fit_drive
+
+SCALE_MAX = 2.0  # the largest wheel/track scale error the cap is designed for (0.5× … 2×)
+PROBE_LAGS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4)  # s: the lags the probe's fit tries
+MIN_POSES = 10  # fewer poses during the probe: inconclusive
+NOISE_M, NOISE_RAD = 1e-3, 5e-3  # the residuals' weights (mocap noise of position and heading)
+
+
+def worst_true_speed(v: float, w: float, half_track_m: float, scale: float = SCALE_MAX) -> float:
+    """The fastest the robot can move when (v, ω) is sent to a drive whose two channels are mixed
+    by any signed permutation and whose wheels are up to ``scale`` × the configured: each wheel
+    gets |v ± ω·h| ≤ |v| + |ω|·h and the body speed is half the signed sum of the two."""
+    return scale * (abs(v) + abs(w) * half_track_m)
 
 
 class SpeedEarned:
-    def __init__(self, motion: MotionMonitor):
+    def __init__(self, motion: MotionMonitor, world=None, v_max: float | None = None):  # noqa: ANN001 — World
         self.motion = motion
-        self.capped = 0  # commands scaled down
+        self.world = world  # for the probe's direction (None: forward)
+        self.v_max = v_max  # for the fallback cap's bound under every wiring (None: not applied)
+        self.capped = 0  # commands scaled down or replaced by the probe
         self.lifted_at: float | None = None  # mission time the cap lifted
+        self.phase = "idle"  # idle → forward → turn → done (trusted) | capped (probe inconclusive)
+        self.map: list[list[float]] | None = None  # the probe's fitted (v, ω) map
+        self.gain = 1.0  # the probe's forward gain; > 1: |v| is clipped to v_max / gain
+        self._t0 = 0.0
+        self._dir_v = self._dir_w = 1.0
+        self._w_amp = 0.0
+        self._want = (0.0, 0.0)  # the last command the probe replaced
+        self._poses: list[tuple[float, float, float, float]] = []  # (t, x, y, θ unwrapped)
+        self._cmds: list[tuple[float, float, float]] = []  # (handed to the drive at, v, ω)
+
+    # the probe's amplitudes and step length, from the cap's settings
+    @property
+    def step_s(self) -> float:
+        p = self.motion.p
+        return p.earn_s + p.lag_s
+
+    @property
+    def probe_v(self) -> float:
+        return 0.5 * self.motion.p.earn_v
+
+    @property
+    def probe_w(self) -> float:
+        return 0.6 * self.motion.p.earn_omega
+
+    @property
+    def probe_w_small(self) -> float:
+        return 0.3 * self.motion.p.earn_omega
+
+    def _record(self, tick: Tick) -> None:
+        c = tick.prev_command
+        if not self._cmds or c != self._cmds[-1][1:]:
+            self._cmds.append((tick.prev_since, c[0], c[1]))
+        pose = tick.pose
+        if pose is not None and (not self._poses or pose.t > self._poses[-1][0]):
+            th = pose.theta if not self._poses else self._poses[-1][3] + wrap(pose.theta - self._poses[-1][3])
+            self._poses.append((pose.t, pose.x, pose.y, th))
 
     def check(self, tick: Tick) -> Verdict | None:
-        return None  # it shapes commands (see ``cap``)
+        if self.phase not in ("forward", "turn"):
+            return None
+        self._record(tick)
+        if tick.now < self._t0 + 2.0 * self.step_s:
+            return None
+        return self._judge(tick)
+
+    # -- the probe ------------------------------------------------------------------------------
+
+    def _start(self, tick: Tick, v: float) -> None:
+        self._t0 = tick.now
+        self.phase = "forward"
+        self.motion.probing = True
+        self._dir_v = -1.0 if v < 0 else 1.0
+        pose = tick.pose
+        if self.world is not None and pose is not None:
+            need = SCALE_MAX * self.probe_v * self.step_s + 0.01
+            c, s = math.cos(pose.theta), math.sin(pose.theta)
+            free = {d: trace(self.world.clearance, pose.x, pose.y, d * c, d * s, 2 * need, 12) for d in (1.0, -1.0)}
+            if free[self._dir_v] < need and free[-self._dir_v] > free[self._dir_v]:
+                self._dir_v = -self._dir_v
+        self._record(tick)
+        tick.note(f"speed probe: {self._dir_v * self.probe_v:+.3f} m/s for {self.step_s:.2f} s, then a turn")
+
+    def _to_turn(self) -> None:
+        self.phase = "turn"
+        self._dir_w = -1.0 if self._want[1] < 0 else 1.0
+        # forward motion seen? (the path length along the commanded direction against the lagged command)
+        s = self._path()
+        ts = np.array([p[0] for p in self._poses])
+        ev = self._lagged(ts, self.motion.p.lag_s)[:, 0] if len(ts) else np.zeros(0)
+        forward = len(ts) >= 2 and self._dir_v * s[-1] >= 0.4 * abs(ev[-1])
+        self._w_amp = self.probe_w if forward else self.probe_w_small
+
+    def _path(self) -> np.ndarray:
+        """Path length along the heading, pose by pose (each step projected on its mid heading)."""
+        p = np.array(self._poses) if self._poses else np.zeros((0, 4))
+        if len(p) < 2:
+            return np.zeros(len(p))
+        mid = 0.5 * (p[1:, 3] + p[:-1, 3])
+        ds = np.diff(p[:, 1]) * np.cos(mid) + np.diff(p[:, 2]) * np.sin(mid)
+        return np.concatenate([[0.0], np.cumsum(ds)])
+
+    def _lagged(self, ts: np.ndarray, tau: float) -> np.ndarray:
+        """(∫v, ∫ω) of the commands through a first-order lag τ, from the robot at rest, at each time."""
+        first = min(ts[0], self._cmds[0][0]) if self._cmds else ts[0]
+        segs = [Segment(first, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+        for since, v, w in self._cmds:
+            if (v, w) != (segs[-1].v, segs[-1].w):
+                segs.append(segs[-1].next(max(since, segs[-1].start), v, w, tau))
+        out, j = np.zeros((len(ts), 2)), 0
+        for i, t in enumerate(ts):
+            while j + 1 < len(segs) and segs[j + 1].start <= t:
+                j += 1
+            _, _, jv, jw = segs[j].integral(max(t, segs[j].start), tau)
+            out[i] = jv, jw
+        return out
+
+    def fit(self) -> tuple[np.ndarray, float, np.ndarray] | None:
+        """(M, lag, the commands' raw integrals at the end) of the probe so far, or None (too few poses)."""
+        if len(self._poses) < MIN_POSES:
+            return None
+        p = np.array(self._poses)
+        ts, s, th = p[:, 0], self._path(), p[:, 3] - p[0, 3]
+        costs = []
+        for tau in sorted({*PROBE_LAGS, self.motion.p.lag_s}):
+            E = self._lagged(ts, tau)
+            X = np.column_stack([E - E[0], np.ones(len(ts))])
+            cs, rs = np.linalg.lstsq(X, s, rcond=None)[:2]
+            ct, rt = np.linalg.lstsq(X, th, rcond=None)[:2]
+            cost = ((float(rs[0]) if len(rs) else 0.0) / NOISE_M ** 2
+                    + (float(rt[0]) if len(rt) else 0.0) / NOISE_RAD ** 2)
+            costs.append((cost, tau, np.array([[cs[0], cs[1]], [ct[0], ct[1]]])))
+        # the configured lag (monitors.motion.lag_s) unless another explains the poses clearly better
+        # (10 % less residual): over steps this short a longer lag and a larger gain explain nearly the
+        # same poses, and fitting the lag freely read a correct drive as 1.28× on noise alone — but a
+        # drive whose lag is far from the configured one (the mock firmware's 0 s) must not be misread
+        conf = min(costs, key=lambda c: abs(c[1] - self.motion.p.lag_s))
+        best = min(costs, key=lambda c: c[0])
+        if best[0] >= 0.9 * conf[0]:
+            best = conf
+        raw = self._lagged(ts[-1:], 0.0)[0] - self._lagged(ts[:1], 0.0)[0]
+        return best[2], best[1], raw
+
+    def _judge(self, tick: Tick) -> Verdict | None:
+        m = self.motion
+        m.probing = False
+        got = self.fit()
+        if got is None or abs(got[2][0]) < 0.5 * self.probe_v * self.step_s \
+                or abs(got[2][1]) < 0.5 * self._w_amp * self.step_s:
+            self.phase = "capped"  # refused by the last line, or no poses: the windows judge instead
+            tick.note("speed probe inconclusive (the commands were held or the poses missing): the speed stays "
+                      "capped until the motion monitor has seen the drive obey")
+            return None
+        M, lag, _ = got
+        self.map = M.tolist()
+        (a, b), (c, d) = M
+        pv, pw = self._dir_v * self.probe_v, self._dir_w * self._w_amp
+        shown = (f"speed probe: forward {pv:+.3f} m/s gave v {a * pv:+.3f} m/s, ω {c * pv:+.2f} rad/s; turn "
+                 f"{pw:+.2f} rad/s gave v {b * pw:+.3f} m/s, ω {d * pw:+.2f} rad/s")
+        kin = m.kin
+        if max(abs(a), abs(d)) < 0.3 and abs(b * c) < 0.09:  # a drive at 0.5× still shows 0.5
+            return end(State.FAULTED, "fault", f"motion monitor: not moving although commanded ({shown}): motors "
+                                               "off, wheels blocked or the drive not following its commands")
+        if kin is not None:
+            fit = fit_drive(M, kin.ticks_per_m, kin.half_track_m)
+            if fit.residual > 0.35:
+                return end(State.FAULTED, "fault", f"motion monitor: {shown} — no wiring explains it (residual "
+                                                   f"{fit.residual:.2f}): measure the drive with `robotd calibrate`")
+            fields = differing_fields(fit, kin, WHEEL_TOLERANCE, TRACK_RANGE)
+            if fields:
+                return end(State.FAULTED, "fault", f"motion monitor: {symptom(M, False)} ({shown}); the motion seen "
+                                                   f"fits {', '.join(fields)} — change exactly these, or measure "
+                                                   "them with `robotd calibrate`")
+        else:
+            what = symptom(M, True)
+            if what:
+                return end(State.FAULTED, "fault", f"motion monitor: {what} ({shown})")
+        self.phase = "done"
+        self.gain = max(1.0, float(a))
+        m.earn()
+        tick.note(f"speed probe: the drive did what it was told (forward gain {a:.2f}, turn gain {d:.2f}, lag "
+                  f"{lag:.2f} s); cap lifted")
+        return None
+
+    # -- the command -------------------------------------------------------------------------------
 
     def cap(self, tick: Tick, v: float, w: float) -> tuple[float, float]:
         m = self.motion
-        if m.earned:
+        if self.phase == "idle":
+            if m.earned:
+                self.phase = "done"
+            else:
+                self._start(tick, v)
+        if self.phase in ("forward", "turn"):
+            self._want = (v, w)
+            if self.phase == "forward" and tick.now >= self._t0 + self.step_s:
+                self._to_turn()
+            self.capped += 1
+            return (self._dir_v * self.probe_v, 0.0) if self.phase == "forward" else (0.0, self._dir_w * self._w_amp)
+        if self.phase == "capped" and m.earned:
+            self.phase = "done"
+        if self.phase == "done":
             if self.lifted_at is None:
                 self.lifted_at = tick.t
-                if self.capped:
-                    tick.note(f"speed earned: the drive did what it was told; cap lifted after {tick.t:.2f} s")
+            # a drive measured faster than commanded: |v| clipped (not scaled: the limits ramp from
+            # the command sent) to v_max / gain, so the true speed stays within the limits
+            if self.gain > 1.0 and self.v_max is not None and abs(v) * self.gain > self.v_max:
+                k = self.v_max / (self.gain * abs(v))
+                return v * k, w * k
             return v, w
-        # each axis is capped until it has earned its speed, by one factor (the curvature kept): a
-        # robot driving straight, shown to drive right, is not held back by the turn it has not made
-        # yet — and when it turns, it turns slowly, forward speed and all, until the turn is shown
+        # the probe could not conclude: each axis is capped until it has earned its speed, by one
+        # factor (the curvature kept), and the wheels' speed is bounded under every wiring
         p = m.p
         s = 1.0
         if not m.earned_v and abs(v) > p.earn_v:
             s = p.earn_v / abs(v)
         if not m.earned_w and abs(w) * s > p.earn_omega:
             s = p.earn_omega / abs(w)
+        if self.v_max is not None and m.kin is not None:
+            worst = worst_true_speed(v * s, w * s, m.kin.half_track_m)
+            if worst > self.v_max:
+                s *= self.v_max / worst
         if s < 1.0:
             self.capped += 1
         return v * s, w * s
+
+
+def symptom(M: np.ndarray, fields: bool) -> str:
+    """What the probe's map M (commanded → observed (v, ω)) looks like, in words; with ``fields``
+    (a drive of unknown geometry) the fields to check too. "" when it looks right."""
+    (a, b), (c, d) = M
+    hint = (lambda f: f" ({f})") if fields else (lambda f: "")
+    if abs(b * c) > abs(a * d):
+        return ("turning when commanded straight and driving when commanded to turn: one channel's sign is "
+                "inverted" + hint("drive.sign_1 or drive.sign_2"))
+    if a < 0 and d < 0:
+        return "driving and turning the wrong way: both channel signs inverted" + hint("drive.sign_1, drive.sign_2")
+    if d < 0:
+        return "turning the wrong way: channels swapped" + hint("drive.left_channel")
+    if a < 0:
+        return ("driving the wrong way: channels swapped and both signs inverted"
+                + hint("drive.left_channel, drive.sign_1, drive.sign_2"))
+    if abs(a - 1.0) > WHEEL_TOLERANCE:
+        return (f"moving {a:.2f}× {'faster' if a > 1 else 'slower'} than commanded: the wheel kinematics are wrong"
+                + hint("drive.wheel_diameter_m, drive.ticks_per_rev, drive.pid_period_s"))
+    lo, hi = TRACK_RANGE
+    if not 1.0 / hi <= d <= 1.0 / lo:
+        return (f"turning at {d:.2f}× the commanded rate: the track is wrong"
+                + hint("drive.track_width_m, drive.track_multiplier"))
+    return ""

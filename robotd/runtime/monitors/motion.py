@@ -42,7 +42,7 @@ import numpy as np
 from robotd.control.angles import wrap
 from robotd.runtime.mission import State
 from robotd.runtime.monitors.base import Tick, Verdict, end
-from robotd.runtime.wiring import corrected_channels, fit_rows
+from robotd.runtime.wiring import differing_fields, fit_rows
 
 MIN_WINDOWS = 4  # a symptom trips only after this many judged windows showed it, however long it lasted
 
@@ -117,10 +117,13 @@ class Segment:
                        iv, iw, jv, jw)
 
 
-WHEEL_TOLERANCE = 0.25  # a fitted wheel diameter this far (relative) from the configured one is named
+# a fitted wheel diameter this far (relative) from the configured one is named: the speed probe
+# (monitors/earned.py) measures the forward gain to ~3 % (1σ) on the hardware-like plant, and a
+# 0.75× or 1.5× wheel must be named, a 1.0× one never
+WHEEL_TOLERANCE = 0.15
 # the fitted track multiplier over the configured one outside this range is named: skid slip alone
-# makes a robot turn slower than modelled (up to half: a multiplier twice too small looks the same)
-TRACK_RANGE = (1 / 1.3, 2.0)
+# makes a robot turn slower than modelled (the hardware-like plant's 30 % slip fits as 1.43×)
+TRACK_RANGE = (1 / 1.3, 1.85)
 PLAUSIBLE = (0.2, 5.0)  # wheel and turn scales a diagnosis may assume, relative to the configured ones
 FIT_SPAN_S = 1.5  # the judged windows of the last this many seconds are fitted
 
@@ -142,6 +145,9 @@ class MotionMonitor:
         self._since: dict[str, tuple[float, int]] = {}
         self._judged_up_to: float | None = None  # newest pose time of the last judged window
         self._quiet_until = -math.inf  # no judgement before (after a drive fault)
+        # True while the speed probe (monitors/earned.py) runs: it judges those commands itself, from a
+        # fit of the whole probe, which names the fields better than these windows can
+        self.probing = False
 
     def _update_expected(self, tick: Tick) -> None:
         v, w = tick.prev_command
@@ -258,6 +264,10 @@ class MotionMonitor:
         """The robot has been seen doing what it was told, forward and turning (or the monitor is off)."""
         return not self.p.enabled or (self._earned["v"] and self._earned["w"])
 
+    def earn(self) -> None:
+        """Both axes shown right (the speed probe's fit, monitors/earned.py): the cap lifts."""
+        self._earned = {"v": True, "w": True}
+
     def _agreement(self, t1: float, v: float, w: float, ev: Axis, ew: Axis, found: dict[str, str]) -> None:
         """Runs of windows whose judged axis showed the commanded motion (same sign, magnitude within
         the lag range, ratio and noise; turning may lose up to 70 % to skid)."""
@@ -314,23 +324,7 @@ class MotionMonitor:
         # threshold: the capped commands of a robot turning towards its goal are small)
         v_seen = int(np.count_nonzero(np.abs(rows[:, 0]) >= 0.5 * p.v_min))
         w_seen = int(np.count_nonzero(np.abs(rows[:, 1]) >= 0.5 * p.omega_min))
-        left, s1, s2 = corrected_channels(fit.wiring, k.left_channel, k.sign_1, k.sign_2)
-        fields = []
-        if left != k.left_channel:
-            fields.append(f"drive.left_channel {k.left_channel} → {left}")
-        for name, new, old in (("sign_1", s1, k.sign_1), ("sign_2", s2, k.sign_2)):
-            if new != old:
-                fields.append(f"drive.{name} {old:+d} → {new:+d}")
-        if v_seen >= 2 and math.isfinite(fit.ticks_per_m):
-            wheel = k.ticks_per_rev * k.pid_period_s / (math.pi * fit.ticks_per_m)
-            if abs(wheel / k.wheel_diameter_m - 1.0) > WHEEL_TOLERANCE:
-                fields.append(f"drive.wheel_diameter_m {k.wheel_diameter_m:g} → ~{wheel:.3g}")
-        if v_seen >= 2 and w_seen >= 2 and math.isfinite(fit.half_track_m):
-            mult = 2.0 * fit.half_track_m / k.track_width_m
-            lo, hi = TRACK_RANGE
-            if not lo <= mult / k.track_multiplier <= hi:
-                fields.append(f"drive.track_multiplier {k.track_multiplier:g} → ~{mult:.3g}")
-        return fields
+        return differing_fields(fit, k, WHEEL_TOLERANCE, TRACK_RANGE, (v_seen >= 2, v_seen >= 2 and w_seen >= 2))
 
     def check(self, tick: Tick) -> Verdict | None:
         if not self.p.enabled:
@@ -370,6 +364,9 @@ class MotionMonitor:
             while self._rows[0][0] < t1 - FIT_SPAN_S:
                 self._rows.popleft()
         self._agreement(t1, obs[2], obs[3], ev, ew, found)
+        if self.probing:
+            self._since.clear()
+            return None
         for name in list(self._since):
             if name not in found:  # a window that shows the symptom gone resets it
                 del self._since[name]
