@@ -7,7 +7,7 @@ The probe (docs/safety.md "Speed is earned"), from the first command of a missio
 1. forward: ``(±v_p, 0)`` for ``T`` (v_p = earn_v / 2; T = earn_s + lag_s), the way the controller
    wants to go unless the free distance that way is too short for it and the other way is longer;
 2. turn: ``(0, ±ω_p)`` for ``T`` (ω_p = 0.6·earn_omega, the controller's turn direction) — or only
-   0.3·earn_omega when step 1 showed no forward motion: on a drive with one sign inverted a turn
+   0.3·earn_omega when step 1 showed no straight motion: on a drive with one sign inverted a turn
    command drives the robot forward, and the small turn keeps that translation short;
 3. the poses of both steps are fitted to the lagged commands, s(t) = a + M_v·E_v(t) + M_ω·E_ω(t)
    for the path length s and the heading θ (E the commands through a first-order lag: the configured
@@ -19,10 +19,10 @@ The probe (docs/safety.md "Speed is earned"), from the first command of a missio
 
 Distance: on every wiring and any wheel/track scale k ≤ 2 the probe moves at most
 k·v_p·T (step 1; lag only delays that distance) or k·(0.3·earn_omega)·h·T (step 2 when step 1
-showed no forward motion; h the configured half-track) — 3.5 cm and 3 cm with the defaults.
+showed no straight motion; h the configured half-track) — 3.5 cm and 3 cm with the defaults.
 
 After the probe the cap lifts, and a drive measured faster than commanded (within the wheel
-tolerance) has its forward speed clipped to v_max / gain, so the true speed stays within the limits.
+tolerance) has its forward speed clipped to v_max / (gain + 0.03), so the true speed stays within the limits.
 When the probe cannot conclude (the last line refused it, poses missing) the old cap stays: each
 axis at most ``earn_v`` / ``earn_omega`` until the motion monitor's windows agree, and a command is
 further scaled so that k·(|v| + |ω|·h) ≤ v_max — the fastest the wheels can move the robot under
@@ -45,6 +45,7 @@ from robotd.runtime.wiring import differing_fields, fit_drive
 
 SCALE_MAX = 2.0  # the largest wheel/track scale error the cap is designed for (0.5× … 2×)
 PROBE_LAGS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4)  # s: the lags the probe's fit tries
+GAIN_ERROR = 0.03  # the probe's forward gain error (1σ, hardware-like plant, 10 seeds)
 MIN_POSES = 10  # fewer poses during the probe: inconclusive
 NOISE_M, NOISE_RAD = 1e-3, 5e-3  # the residuals' weights (mocap noise of position and heading)
 
@@ -128,11 +129,12 @@ class SpeedEarned:
     def _to_turn(self) -> None:
         self.phase = "turn"
         self._dir_w = -1.0 if self._want[1] < 0 else 1.0
-        # forward motion seen? (the path length along the commanded direction against the lagged command)
+        # forward (or backward) motion seen? The path length against the lagged command: a drive
+        # with one sign inverted turned instead, and would drive when told to turn
         s = self._path()
         ts = np.array([p[0] for p in self._poses])
         ev = self._lagged(ts, self.motion.p.lag_s)[:, 0] if len(ts) else np.zeros(0)
-        forward = len(ts) >= 2 and self._dir_v * s[-1] >= 0.4 * abs(ev[-1])
+        forward = len(ts) >= 2 and abs(s[-1]) >= 0.4 * abs(ev[-1])
         self._w_amp = self.probe_w if forward else self.probe_w_small
 
     def _path(self) -> np.ndarray:
@@ -202,7 +204,8 @@ class SpeedEarned:
         shown = (f"speed probe: forward {pv:+.3f} m/s gave v {a * pv:+.3f} m/s, ω {c * pv:+.2f} rad/s; turn "
                  f"{pw:+.2f} rad/s gave v {b * pw:+.3f} m/s, ω {d * pw:+.2f} rad/s")
         kin = m.kin
-        if max(abs(a), abs(d)) < 0.3 and abs(b * c) < 0.09:  # a drive at 0.5× still shows 0.5
+        # a drive at 0.5× still shows 0.5 on its axes, or 0.09 in b·c with one sign inverted and a 2× track
+        if max(abs(a), abs(d)) < 0.3 and abs(b * c) < 0.04:
             return end(State.FAULTED, "fault", f"motion monitor: not moving although commanded ({shown}): motors "
                                                "off, wheels blocked or the drive not following its commands")
         if kin is not None:
@@ -220,7 +223,9 @@ class SpeedEarned:
             if what:
                 return end(State.FAULTED, "fault", f"motion monitor: {what} ({shown})")
         self.phase = "done"
-        self.gain = max(1.0, float(a))
+        # a drive clearly faster than commanded (within the tolerance) is clipped by its gain plus
+        # the probe's error (~3 %, 1σ on the hardware-like plant); a gain within that of 1 is noise
+        self.gain = float(a) + GAIN_ERROR if a > 1.0 + GAIN_ERROR else 1.0
         m.earn()
         tick.note(f"speed probe: the drive did what it was told (forward gain {a:.2f}, turn gain {d:.2f}, lag "
                   f"{lag:.2f} s); cap lifted")
