@@ -101,10 +101,9 @@ def test_swapped_channels_are_named_within_half_a_second():
     assert "drive.left_channel" in m.detail, m.detail
     assert loop.events == [] or all("stale" not in e for _, e in loop.events)
     t_end = loop.sink.inner.calls[-1][0]
-    # speed is earned: the turn is capped to monitors.motion.earn_omega (0.4 rad/s) until the drive
-    # has shown it obeys, and the lagged model needs longer to be sure of a 0.4 rad/s turn than of
-    # a 3 rad/s one (0.5 s before the cap): slower to name, but the robot moves less meanwhile
-    assert t_end - loop.sink.first_send <= 0.75, t_end - loop.sink.first_send
+    # speed is earned: the speed probe's two steps (0.35 s straight, 0.35 s turning) are fitted
+    # before the fault, which then names the exact fields: 0.7 s and the stop (0.5 s before the cap)
+    assert t_end - loop.sink.first_send <= 0.8, t_end - loop.sink.first_send
     assert moved(loop) < 0.05 and loop.min_clearance > 0
     assert loop.sink.inner.calls[-1][1] == "stop"
 

@@ -32,6 +32,7 @@ with |c| ≤ |v| + |ω|·h).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -45,6 +46,8 @@ from robotd.runtime.wiring import differing_fields, fit_drive
 
 SCALE_MAX = 2.0  # the largest wheel/track scale error the cap is designed for (0.5× … 2×)
 PROBE_LAGS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4)  # s: the lags the probe's fit tries
+PROBE_DELAYS = (0.0, 0.05, 0.1)  # s: and the dead times on top (commands reaching the wheels late)
+MOVED_CHI2 = 50.0  # the probe's fit explains less than this over standing still: not moving
 GAIN_ERROR = 0.03  # the probe's forward gain error (1σ, hardware-like plant, 10 seeds)
 MIN_POSES = 10  # fewer poses during the probe: inconclusive
 NOISE_M, NOISE_RAD = 1e-3, 5e-3  # the residuals' weights (mocap noise of position and heading)
@@ -66,6 +69,7 @@ class SpeedEarned:
         self.lifted_at: float | None = None  # mission time the cap lifted
         self.phase = "idle"  # idle → forward → turn → done (trusted) | capped (probe inconclusive)
         self.map: list[list[float]] | None = None  # the probe's fitted (v, ω) map
+        self.explained = 0.0  # χ² the fit explains over standing still
         self.gain = 1.0  # the probe's forward gain; > 1: |v| is clipped to v_max / gain
         self._t0 = 0.0
         self._dir_v = self._dir_w = 1.0
@@ -168,24 +172,29 @@ class SpeedEarned:
         p = np.array(self._poses)
         ts, s, th = p[:, 0], self._path(), p[:, 3] - p[0, 3]
         costs = []
-        for tau in sorted({*PROBE_LAGS, self.motion.p.lag_s}):
-            E = self._lagged(ts, tau)
+        for tau, delay in itertools.product(sorted({*PROBE_LAGS, self.motion.p.lag_s}), PROBE_DELAYS):
+            E = self._lagged(ts - delay, tau)
             X = np.column_stack([E - E[0], np.ones(len(ts))])
             cs, rs = np.linalg.lstsq(X, s, rcond=None)[:2]
             ct, rt = np.linalg.lstsq(X, th, rcond=None)[:2]
             cost = ((float(rs[0]) if len(rs) else 0.0) / NOISE_M ** 2
                     + (float(rt[0]) if len(rt) else 0.0) / NOISE_RAD ** 2)
-            costs.append((cost, tau, np.array([[cs[0], cs[1]], [ct[0], ct[1]]])))
-        # the configured lag (monitors.motion.lag_s) unless another explains the poses clearly better
-        # (10 % less residual): over steps this short a longer lag and a larger gain explain nearly the
-        # same poses, and fitting the lag freely read a correct drive as 1.28× on noise alone — but a
-        # drive whose lag is far from the configured one (the mock firmware's 0 s) must not be misread
-        conf = min(costs, key=lambda c: abs(c[1] - self.motion.p.lag_s))
+            costs.append((cost, (tau, delay), np.array([[cs[0], cs[1]], [ct[0], ct[1]]])))
+        # the configured lag (monitors.motion.lag_s, no delay) unless another explains the poses
+        # clearly better (10 % less residual): over steps this short a longer lag and a larger gain
+        # explain nearly the same poses, and fitting the lag freely read a correct drive as 1.28× on
+        # noise alone — but a drive whose lag is far from the configured one (the mock firmware's
+        # 0 s), or commands reaching the wheels late (a loaded machine), must not be misread
+        conf = min(costs, key=lambda c: (abs(c[1][0] - self.motion.p.lag_s), c[1][1]))
         best = min(costs, key=lambda c: c[0])
         if best[0] >= 0.9 * conf[0]:
             best = conf
+        # how much the motion explains over standing still (χ² in units of the mocap noise)
+        still = (float(np.sum((s - s.mean()) ** 2)) / NOISE_M ** 2
+                 + float(np.sum((th - th.mean()) ** 2)) / NOISE_RAD ** 2)
+        self.explained = still - best[0]
         raw = self._lagged(ts[-1:], 0.0)[0] - self._lagged(ts[:1], 0.0)[0]
-        return best[2], best[1], raw
+        return best[2], best[1][0] + best[1][1], raw
 
     def _judge(self, tick: Tick) -> Verdict | None:
         m = self.motion
@@ -204,8 +213,7 @@ class SpeedEarned:
         shown = (f"speed probe: forward {pv:+.3f} m/s gave v {a * pv:+.3f} m/s, ω {c * pv:+.2f} rad/s; turn "
                  f"{pw:+.2f} rad/s gave v {b * pw:+.3f} m/s, ω {d * pw:+.2f} rad/s")
         kin = m.kin
-        # a drive at 0.5× still shows 0.5 on its axes, or 0.09 in b·c with one sign inverted and a 2× track
-        if max(abs(a), abs(d)) < 0.3 and abs(b * c) < 0.04:
+        if self.explained < MOVED_CHI2:
             return end(State.FAULTED, "fault", f"motion monitor: not moving although commanded ({shown}): motors "
                                                "off, wheels blocked or the drive not following its commands")
         if kin is not None:
@@ -293,7 +301,8 @@ def symptom(M: np.ndarray, fields: bool) -> str:
         return (f"moving {a:.2f}× {'faster' if a > 1 else 'slower'} than commanded: the wheel kinematics are wrong"
                 + hint("drive.wheel_diameter_m, drive.ticks_per_rev, drive.pid_period_s"))
     lo, hi = TRACK_RANGE
-    if not 1.0 / hi <= d <= 1.0 / lo:
+    # a drive of unknown geometry: slower turning is skid (never a fault), only too fast is
+    if not (fields or 1.0 / hi <= d) or d > 1.0 / lo:
         return (f"turning at {d:.2f}× the commanded rate: the track is wrong"
                 + hint("drive.track_width_m, drive.track_multiplier"))
     return ""
