@@ -91,3 +91,14 @@ def test_the_probe_moves_the_robot_less_than_five_centimetres(wheel):
     signs inverted (the probe's forward step goes the wrong way at full scale)."""
     res, _, moved, _ = run(replace(Kinematics(), sign_1=-1, sign_2=1, wheel_diameter_m=wheel))
     assert res.reason == "fault" and moved < 0.05, (moved, res.detail)
+
+
+def test_the_probe_backs_away_from_a_boundary_it_faces():
+    """Put down 1 cm from the table, facing it: the probe's straight step goes backward (more
+    room behind), the drive is trusted, and the robot never leaves free space."""
+    start = Pose.from_deg(0.61, -0.1, 180.0)
+    res, _, _, _ = run(Kinematics(), start=start)
+    assert res.min_clearance_m >= 0 and "collision" not in res.detail and "outside free space" not in res.detail
+    assert "motion monitor" not in res.detail, res.detail
+    v = [c for c in res.trajectory.v if c != 0.0]
+    assert v and v[0] < 0, v[:5]  # the probe's first command: backward
