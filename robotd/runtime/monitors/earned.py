@@ -82,7 +82,7 @@ class SpeedEarned:
     @property
     def step_s(self) -> float:
         p = self.motion.p
-        return p.earn_s + p.lag_s
+        return p.earn_s + p.lag_s  # shorter steps measured the turn gain of a right drive 0.51–0.84×
 
     @property
     def probe_v(self) -> float:
@@ -217,10 +217,9 @@ class SpeedEarned:
             return end(State.FAULTED, "fault", f"motion monitor: not moving although commanded ({shown}): motors "
                                                "off, wheels blocked or the drive not following its commands")
         if kin is not None:
+            # no residual test: the fit's residual mixes m/s and rad/s, and a turn of ±0.02 rad/s
+            # noise during the straight step alone reads as 0.35 on a right drive
             fit = fit_drive(M, kin.ticks_per_m, kin.half_track_m)
-            if fit.residual > 0.35:
-                return end(State.FAULTED, "fault", f"motion monitor: {shown} — no wiring explains it (residual "
-                                                   f"{fit.residual:.2f}): measure the drive with `robotd calibrate`")
             fields = differing_fields(fit, kin, WHEEL_TOLERANCE, TRACK_RANGE)
             if fields:
                 return end(State.FAULTED, "fault", f"motion monitor: {symptom(M, False)} ({shown}); the motion seen "
