@@ -33,7 +33,7 @@ def default_monitors(params, world, motion: MotionParams | None = None, gate=Non
     mm = MotionMonitor(motion, kinematics)
     mons: list[Monitor] = [mm, MissionTimeout(params.mission_timeout_s)]
     if mm.p.enabled and mm.p.earn_s > 0:
-        mons.append(SpeedEarned(mm, world, limits.v_max if limits is not None else None))
+        mons.append(SpeedEarned(mm, world, limits))
     # the stall watchdog before the pose checks: a hold by a stale pose is one of the stalls it names
     if goal is not None and params.stall_window_s > 0:
         mons.append(Stall(goal, params.stall_window_s, params.stall_progress_m, params.stall_progress_deg,

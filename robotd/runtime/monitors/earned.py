@@ -4,7 +4,8 @@ measured map from commanded to observed (v, ω) is confidently not the one the c
 
 The probe (docs/safety.md "Speed is earned"), from the first command of a mission:
 
-1. forward: ``(±v_p, 0)`` for ``T`` (v_p = earn_v / 2; T = earn_s + lag_s), the way the controller
+1. forward: ``(±v_p, 0)`` for ``T`` (v_p = earn_v / 2; T = earn_s + lag_s; amplitudes moved to whole
+   encoder ticks per wheel when the kinematics are known: 0.060 m/s, 0.32 / 0.11 rad/s), the way the controller
    wants to go unless the free distance that way is too short for it and the other way is longer;
 2. turn: ``(0, ±ω_p)`` for ``T`` (ω_p = 0.6·earn_omega, the controller's turn direction) — or only
    0.3·earn_omega when step 1 showed no straight motion: on a drive with one sign inverted a turn
@@ -19,7 +20,7 @@ The probe (docs/safety.md "Speed is earned"), from the first command of a missio
 
 Distance: on every wiring and any wheel/track scale k ≤ 2 the probe moves at most
 k·v_p·T (step 1; lag only delays that distance) or k·(0.3·earn_omega)·h·T (step 2 when step 1
-showed no straight motion; h the configured half-track) — 3.5 cm and 3 cm with the defaults.
+showed no straight motion; h the configured half-track) — 4.2 cm and 2.1 cm with the defaults.
 
 After the probe the cap lifts, and a drive measured faster than commanded (within the wheel
 tolerance) has its forward speed clipped to v_max / (gain + 0.03), so the true speed stays within the limits.
@@ -61,13 +62,19 @@ def worst_true_speed(v: float, w: float, half_track_m: float, scale: float = SCA
 
 
 class SpeedEarned:
-    def __init__(self, motion: MotionMonitor, world=None, v_max: float | None = None):  # noqa: ANN001 — World
+    def __init__(self, motion: MotionMonitor, world=None, limits=None):  # noqa: ANN001 — World, Limits
         self.motion = motion
         self.world = world  # for the probe's direction (None: forward)
-        self.v_max = v_max  # for the fallback cap's bound under every wiring (None: not applied)
+        # the command limits: the probe's steps ramp within them, a probe they do not allow is not
+        # run, and the fallback cap's bound under every wiring uses v_max (None: none of these)
+        self.limits = limits
+        self.v_max = limits.v_max if limits is not None else None
+        self._last_now: float | None = None
         self.capped = 0  # commands scaled down or replaced by the probe
         self.lifted_at: float | None = None  # mission time the cap lifted
-        self.phase = "idle"  # idle → forward → turn → done (trusted) | capped (probe inconclusive)
+        # idle → forward → turn → done (trusted) | capped (probe inconclusive); idle → crawl (limits
+        # below the probe's steps) → done once the windows agree
+        self.phase = "idle"
         self.map: list[list[float]] | None = None  # the probe's fitted (v, ω) map
         self.explained = 0.0  # χ² the fit explains over standing still
         self.gain = 1.0  # the probe's forward gain; > 1: |v| is clipped to v_max / gain
@@ -84,17 +91,30 @@ class SpeedEarned:
         p = self.motion.p
         return p.earn_s + p.lag_s  # shorter steps measured the turn gain of a right drive 0.51–0.84×
 
+    def _whole_ticks(self, v: float, w: float) -> tuple[float, float]:
+        """(v, ω) moved to the nearest whole number of encoder ticks per wheel (at least one) when
+        the drive's kinematics are known: the board then does exactly what the probe assumes,
+        with or without sub-tick commands (0.05 m/s is 1.66 ticks, which plain rounding makes 2:
+        a right drive would read 1.2× fast)."""
+        k = self.motion.kin
+        if k is None:
+            return v, w
+        if v:
+            return max(1, round(v * k.ticks_per_m)) / k.ticks_per_m, 0.0
+        per = k.ticks_per_m * k.half_track_m  # ticks per wheel per rad/s
+        return 0.0, max(1, round(w * per)) / per
+
     @property
     def probe_v(self) -> float:
-        return 0.5 * self.motion.p.earn_v
+        return self._whole_ticks(0.5 * self.motion.p.earn_v, 0.0)[0]
 
     @property
     def probe_w(self) -> float:
-        return 0.6 * self.motion.p.earn_omega
+        return self._whole_ticks(0.0, 0.6 * self.motion.p.earn_omega)[1]
 
     @property
     def probe_w_small(self) -> float:
-        return 0.3 * self.motion.p.earn_omega
+        return self._whole_ticks(0.0, 0.3 * self.motion.p.earn_omega)[1]
 
     def _record(self, tick: Tick) -> None:
         c = tick.prev_command
@@ -242,9 +262,16 @@ class SpeedEarned:
 
     def cap(self, tick: Tick, v: float, w: float) -> tuple[float, float]:
         m = self.motion
+        dt = tick.now - self._last_now if self._last_now is not None and tick.now > self._last_now else 0.01
+        self._last_now = tick.now
         if self.phase == "idle":
+            lim = self.limits
             if m.earned:
                 self.phase = "done"
+            elif lim is not None and (self.probe_v > lim.v_max or self.probe_w > lim.omega_max):
+                # limits below the probe's steps (a creep): the windows judge, and the wiring bound is
+                # not applied — every wheel is already slower than 2·(v_max + ω_max·h), a crawl
+                self.phase = "crawl"
             else:
                 self._start(tick, v)
         if self.phase in ("forward", "turn"):
@@ -252,8 +279,11 @@ class SpeedEarned:
             if self.phase == "forward" and tick.now >= self._t0 + self.step_s:
                 self._to_turn()
             self.capped += 1
-            return (self._dir_v * self.probe_v, 0.0) if self.phase == "forward" else (0.0, self._dir_w * self._w_amp)
-        if self.phase == "capped" and m.earned:
+            step = (self._dir_v * self.probe_v, 0.0) if self.phase == "forward" else (0.0, self._dir_w * self._w_amp)
+            if self.limits is not None:  # ramped within accel_max / alpha_max (the fit uses what was sent)
+                step = self.limits.apply(*step, *tick.prev_command, dt)
+            return step
+        if self.phase in ("capped", "crawl") and m.earned:
             self.phase = "done"
         if self.phase == "done":
             if self.lifted_at is None:
@@ -272,7 +302,7 @@ class SpeedEarned:
             s = p.earn_v / abs(v)
         if not m.earned_w and abs(w) * s > p.earn_omega:
             s = p.earn_omega / abs(w)
-        if self.v_max is not None and m.kin is not None:
+        if self.v_max is not None and m.kin is not None and self.phase == "capped":
             worst = worst_true_speed(v * s, w * s, m.kin.half_track_m)
             if worst > self.v_max:
                 s *= self.v_max / worst
