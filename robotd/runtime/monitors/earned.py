@@ -48,6 +48,7 @@ from robotd.runtime.wiring import differing_fields, fit_drive
 SCALE_MAX = 2.0  # the largest wheel/track scale error the cap is designed for (0.5× … 2×)
 PROBE_LAGS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4)  # s: the lags the probe's fit tries
 PROBE_DELAYS = (0.0, 0.05, 0.1)  # s: and the dead times on top (commands reaching the wheels late)
+MISFIT_MAX = 3.0  # residual per pose over the noise's: the sim's plant gives ~1, beyond this no verdict
 MOVED_CHI2 = 50.0  # the probe's fit explains less than this over standing still: not moving
 GAIN_ERROR = 0.03  # the probe's forward gain error (1σ, hardware-like plant, 10 seeds)
 MIN_POSES = 10  # fewer poses during the probe: inconclusive
@@ -77,6 +78,7 @@ class SpeedEarned:
         self.phase = "idle"
         self.map: list[list[float]] | None = None  # the probe's fitted (v, ω) map
         self.explained = 0.0  # χ² the fit explains over standing still
+        self.misfit = 0.0  # the fit's residual per pose, over the mocap noise's
         self.gain = 1.0  # the probe's forward gain; > 1: |v| is clipped to v_max / gain
         self._t0 = 0.0
         self._dir_v = self._dir_w = 1.0
@@ -213,6 +215,7 @@ class SpeedEarned:
         still = (float(np.sum((s - s.mean()) ** 2)) / NOISE_M ** 2
                  + float(np.sum((th - th.mean()) ** 2)) / NOISE_RAD ** 2)
         self.explained = still - best[0]
+        self.misfit = best[0] / (2 * len(ts))  # ~1 when the model explains the poses to the mocap noise
         raw = self._lagged(ts[-1:], 0.0)[0] - self._lagged(ts[:1], 0.0)[0]
         return best[2], best[1][0] + best[1][1], raw
 
@@ -228,6 +231,13 @@ class SpeedEarned:
             return None
         M, lag, _ = got
         self.map = M.tolist()
+        if self.misfit > MISFIT_MAX:
+            # the poses do not follow any lagged version of the commands (late ticks on a loaded
+            # machine, a jittery mocap): no verdict from this fit — the windows judge instead
+            self.phase = "capped"
+            tick.note(f"speed probe inconclusive (the poses fit the commands {self.misfit:.1f}× worse than the "
+                      "mocap noise): the speed stays capped until the motion monitor has seen the drive obey")
+            return None
         (a, b), (c, d) = M
         pv, pw = self._dir_v * self.probe_v, self._dir_w * self._w_amp
         shown = (f"speed probe: forward {pv:+.3f} m/s gave v {a * pv:+.3f} m/s, ω {c * pv:+.2f} rad/s; turn "
@@ -255,7 +265,7 @@ class SpeedEarned:
         self.gain = float(a) + GAIN_ERROR if a > 1.0 + GAIN_ERROR else 1.0
         m.earn()
         tick.note(f"speed probe: the drive did what it was told (forward gain {a:.2f}, turn gain {d:.2f}, lag "
-                  f"{lag:.2f} s); cap lifted")
+                  f"{lag:.2f} s, misfit {self.misfit:.1f}); cap lifted")
         return None
 
     # -- the command -------------------------------------------------------------------------------
