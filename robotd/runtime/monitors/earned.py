@@ -223,7 +223,7 @@ class SpeedEarned:
         m = self.motion
         m.probing = False
         got = self.fit()
-        if got is None or abs(got[2][0]) < 0.5 * self.probe_v * self.step_s \
+        if got is None or self._w_amp == 0.0 or abs(got[2][0]) < 0.5 * self.probe_v * self.step_s \
                 or abs(got[2][1]) < 0.5 * self._w_amp * self.step_s:
             self.phase = "capped"  # refused by the last line, or no poses: the windows judge instead
             tick.note("speed probe inconclusive (the commands were held or the poses missing): the speed stays "
