@@ -29,7 +29,7 @@ from robotd.runtime import adapters
 from robotd.runtime.adapters import AdapterContext, DeviceError, PoseSample
 from robotd.runtime.clock import ScaledClock
 from robotd.runtime.outliers import OutlierGate
-from robotd.runtime.wiring import WIRINGS, Fit, corrected_channels, fit_drive  # noqa: F401 — calibrate's API
+from robotd.runtime.wiring import WIRINGS, Fit, corrected_channels, fit_drive, fitted_drive  # noqa: F401 — calibrate's API
 
 
 @dataclass(frozen=True)
@@ -209,9 +209,9 @@ def analyse(segments: list[Segment], pattern: Pattern, kin=None) -> dict:  # noq
     elif float(np.median(lags)) < -0.02:  # time cannot be gained against a step: the poses disagree
         lag_note = f"the segments' timing is inconsistent (median {float(np.median(lags)):+.3f} s): not reported"
         lags = []
-    left, s1, s2 = corrected_channels(fit.wiring, kin.left_channel, kin.sign_1, kin.sign_2)
-    wheel = kin.ticks_per_rev * kin.pid_period_s / (math.pi * fit.ticks_per_m)
-    mult = 2.0 * fit.half_track_m / kin.track_width_m
+    got = fitted_drive(fit, kin)  # the fields the fit says the board has (the motion monitor's too)
+    left, s1, s2, wheel, mult = (got[k] for k in ("left_channel", "sign_1", "sign_2", "wheel_diameter_m",
+                                                  "track_multiplier"))
     confident = fit.residual < 0.08 and fit.runner_up > 3 * max(fit.residual, 1e-3) and rel < 0.08
     out = {
         "M": M.tolist(), "residual": fit.residual, "runner_up_residual": fit.runner_up, "segment_residual": rel,
