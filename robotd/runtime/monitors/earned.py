@@ -5,9 +5,9 @@ measured map from commanded to observed (v, ω) is confidently not the one the c
 The probe (docs/safety.md "Speed is earned"), from the first command of a mission:
 
 1. forward: ``(±v_p, 0)`` for ``T`` (v_p = earn_v / 2; T = earn_s + lag_s; amplitudes moved to whole
-   encoder ticks per wheel when the kinematics are known: 0.060 m/s, 0.32 / 0.11 rad/s), the way the controller
+   encoder ticks per wheel when the kinematics are known: 0.060 m/s, 0.43 / 0.11 rad/s), the way the controller
    wants to go unless the free distance that way is too short for it and the other way is longer;
-2. turn: ``(0, ±ω_p)`` for ``T`` (ω_p = 0.6·earn_omega, the controller's turn direction) — or only
+2. turn: ``(0, ±ω_p)`` for ``T`` (ω_p = 0.9·earn_omega, the controller's turn direction) — or only
    0.3·earn_omega when step 1 showed no straight motion: on a drive with one sign inverted a turn
    command drives the robot forward, and the small turn keeps that translation short;
 3. the poses of both steps are fitted to the lagged commands, s(t) = a + M_v·E_v(t) + M_ω·E_ω(t)
@@ -112,7 +112,7 @@ class SpeedEarned:
 
     @property
     def probe_w(self) -> float:
-        return self._whole_ticks(0.0, 0.6 * self.motion.p.earn_omega)[1]
+        return self._whole_ticks(0.0, 0.9 * self.motion.p.earn_omega)[1]
 
     @property
     def probe_w_small(self) -> float:

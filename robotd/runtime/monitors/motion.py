@@ -122,11 +122,11 @@ class Segment:
 # 0.75× or 1.5× wheel must be named, a 1.0× one never
 WHEEL_TOLERANCE = 0.15
 # the fitted track multiplier over the configured one outside this range is named: skid slip alone
-# makes a robot turn slower than modelled (the hardware-like plant's 30 % slip fits as 1.43×, and
-# 1.75× in `robotd demo` on a loaded machine, where late commands turn it less than the model);
+# makes a robot turn slower than modelled (the hardware-like plant's 30 % slip fits as 1.43×, the
+# probe's spread over mocap noise reaches 1.8×, and 1.75× in `robotd demo` on a loaded machine);
 # turning faster than modelled has no such excuse: beyond 1.2× (the windows' ratio_max 1.12 and
 # noise would trip on it later anyway, after the cap has lifted)
-TRACK_RANGE = (1 / 1.2, 2.0)
+TRACK_RANGE = (1 / 1.2, 2.5)
 PLAUSIBLE = (0.2, 5.0)  # wheel and turn scales a diagnosis may assume, relative to the configured ones
 FIT_SPAN_S = 1.5  # the judged windows of the last this many seconds are fitted
 
