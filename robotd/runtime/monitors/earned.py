@@ -84,6 +84,7 @@ class SpeedEarned:
         self._dir_v = self._dir_w = 1.0
         self._w_amp = 0.0
         self._want = (0.0, 0.0)  # the last command the probe replaced
+        self._straight = False  # the straight step moved the robot straight (not turned it)
         self._poses: list[tuple[float, float, float, float]] = []  # (t, x, y, θ unwrapped)
         self._cmds: list[tuple[float, float, float]] = []  # (handed to the drive at, v, ω)
 
@@ -162,6 +163,7 @@ class SpeedEarned:
         ev = self._lagged(ts, self.motion.p.lag_s)[:, 0] if len(ts) else np.zeros(0)
         forward = len(ts) >= 2 and abs(s[-1]) >= 0.4 * abs(ev[-1])
         self._w_amp = self.probe_w if forward else self.probe_w_small
+        self._straight = forward
 
     def _path(self) -> np.ndarray:
         """Path length along the heading, pose by pose (each step projected on its mid heading)."""
@@ -197,8 +199,16 @@ class SpeedEarned:
         for tau, delay in itertools.product(sorted({*PROBE_LAGS, self.motion.p.lag_s}), PROBE_DELAYS):
             E = self._lagged(ts - delay, tau)
             X = np.column_stack([E - E[0], np.ones(len(ts))])
-            cs, rs = np.linalg.lstsq(X, s, rcond=None)[:2]
-            ct, rt = np.linalg.lstsq(X, th, rcond=None)[:2]
+            if self._straight:
+                # the straight step moved the robot straight: the wiring is one whose map is
+                # diagonal (right, swapped, both signs, or both), so the path is fitted to the
+                # forward command and the heading to the turn alone — a full fit let the straight
+                # step's coast leak into the turn's column and read a right drive as 0.80×
+                cs, rs = _diagonal(X, s, 0)
+                ct, rt = _diagonal(X, th, 1)
+            else:
+                cs, rs = np.linalg.lstsq(X, s, rcond=None)[:2]
+                ct, rt = np.linalg.lstsq(X, th, rcond=None)[:2]
             cost = ((float(rs[0]) if len(rs) else 0.0) / NOISE_M ** 2
                     + (float(rt[0]) if len(rt) else 0.0) / NOISE_RAD ** 2)
             costs.append((cost, (tau, delay), np.array([[cs[0], cs[1]], [ct[0], ct[1]]])))
@@ -319,6 +329,15 @@ class SpeedEarned:
         if s < 1.0:
             self.capped += 1
         return v * s, w * s
+
+
+def _diagonal(X: np.ndarray, y: np.ndarray, col: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares of y on column ``col`` of X and its intercept (the other command's coefficient 0),
+    as (coefficients in X's layout, the residual sum of squares as lstsq gives it)."""
+    c, r = np.linalg.lstsq(X[:, [col, 2]], y, rcond=None)[:2]
+    out = np.zeros(3)
+    out[col], out[2] = c
+    return out, r
 
 
 def symptom(M: np.ndarray, fields: bool) -> str:
