@@ -49,9 +49,9 @@ def test_a_wheel_half_again_too_large_is_named_before_it_gets_fast():
 
 
 def test_a_slightly_fast_drive_earns_its_speed_and_stays_under_v_max():
-    """Within the wheel tolerance (1.1×) the probe trusts the drive, and clips |v| to v_max / gain:
-    the true robot never exceeds limits.v_max (without the clip it would run at 1.1 × v_max)."""
-    res, peak, _, v_max = run(replace(Kinematics(), wheel_diameter_m=0.11))
+    """Within the wheel tolerance (1.07×) the probe trusts the drive, and clips |v| to v_max / gain:
+    the true robot never exceeds limits.v_max (without the clip it would run at 1.07 × v_max)."""
+    res, peak, _, v_max = run(replace(Kinematics(), wheel_diameter_m=0.107))
     assert "motion monitor" not in res.detail, res.detail
     assert 0.8 * v_max < peak <= v_max * 1.01, peak
 

@@ -118,9 +118,9 @@ class Segment:
 
 
 # a fitted wheel diameter this far (relative) from the configured one is named: the speed probe
-# (monitors/earned.py) measures the forward gain to ~3 % (1σ) on the hardware-like plant, and a
-# 0.75× or 1.5× wheel must be named, a 1.0× one never
-WHEEL_TOLERANCE = 0.15
+# (monitors/earned.py) measures the forward gain to ~2 % (1σ) on the hardware-like plant, and a
+# 0.75× or 1.5× wheel must be named (and the 1.2×, read ~1.15× with one sign inverted), a 1.0× one never
+WHEEL_TOLERANCE = 0.12
 # the fitted track multiplier over the configured one outside this range is named: skid slip alone
 # makes a robot turn slower than modelled (the hardware-like plant's 30 % slip fits as 1.43×, the
 # probe's spread over mocap noise reaches 1.8×, and 1.75× in `robotd demo` on a loaded machine);
