@@ -43,12 +43,13 @@ def test_swapped_channels_end_the_mission_with_the_wiring_detail(tmp_path, mock_
     assert r.returncode == 1 and s["reason"] == "fault", s
     assert "turning the wrong way" in s["detail"] and "drive.left_channel" in s["detail"], s["detail"]
     assert s["stopped"] and s["min_clearance_m"] > 0
-    # within 0.5 s of the first command at the board's command rate (~83 mogo/s at 19200 baud,
-    # counted from the board's own record, so machine load does not stretch the bound)
+    # within 0.8 s of the first command (the speed probe's two 0.35 s steps, then the fault), at
+    # the board's command rate (~83 mogo/s at 19200 baud, counted from the board's own record, so
+    # machine load does not stretch the bound)
     assert robot.wait_heard(lambda h: h and h[-1] == "stop", 5)
     first = next(i for i, c in enumerate(robot.heard) if c.startswith("mogo"))
     sent = mogo_count(robot.heard[first:])
-    assert sent <= 0.5 * 100 + 5, sent  # the loop hands over at most 100 commands a second
+    assert sent <= 0.8 * 100 + 5, sent  # the loop hands over at most 100 commands a second
     x0, y0 = -1.0018, -1.0158
     fp = s["final_pose"]
     assert math.hypot(fp["x"] - x0, fp["y"] - y0) < 0.05
