@@ -7,10 +7,11 @@ The order of operations per tick is :func:`robotd.offline.sim.simulate`'s, robot
    gate (robotd/runtime/batch_outliers.py);
 2. the true pose: a collision (clearance ≤ 0) ends the run;
 3. the monitors in `default_monitors`' order: the motion monitor's speed earning
-   (runtime/monitors/batch_motion.py), the mission timeout, the stall watchdog
+   (runtime/monitors/batch_motion.py), the mission timeout, the speed probe
+   (runtime/monitors/batch_earned.py: each robot's own ``SpeedEarned`` while it probes), the stall watchdog
    (runtime/monitors/batch_stall.py), no pose yet (hold; none after ``loop.startup_timeout_s``
    is a fault), a stale pose (hold, or abort), the measured pose outside free space (fault);
-4. the controller on the newest accepted pose, the limits, the speed-earned cap, the last line
+4. the controller on the newest accepted pose, the limits, the probe's step or the cap after it, the last line
    (runtime/monitors/batch_last_line.py), and the command to the drive (or a stop).
 
 A finished robot's stop reaches the board and its wheels spin down (``SimRobot.at_rest``) after
@@ -19,7 +20,7 @@ as `robotd sim --seed seed_j` does (``start_seed``), so each start's result is t
 
 Differences from the single-robot loop, all of them documented in docs/sweep.md: the
 frozen-pose monitor is not modelled (a mocap with noise never repeats a pose bit for bit), nor
-the motion monitor's fault (the sweep's drive is the configured one); a robot whose pose goes
+the motion monitor's windowed fault after the probe (the sweep's drive is the configured one); a robot whose pose goes
 stale after its first one still updates its controller's arrival window on held ticks; the
 controllers of robots whose first pose came at different ticks are kept apart until their
 arrival windows line up.
@@ -45,6 +46,7 @@ from robotd.plant.batch_mocap import BatchMocap
 from robotd.plant.mocap import SpikeModel
 from robotd.plant.wheels import Kinematics
 from robotd.runtime.batch_outliers import BatchGate
+from robotd.runtime.monitors.batch_earned import BatchEarned
 from robotd.runtime.monitors.batch_last_line import BatchLastLine
 from robotd.runtime.monitors.batch_motion import BatchMotion
 from robotd.runtime.monitors.batch_stall import BatchStall
@@ -53,7 +55,8 @@ from robotd.runtime.monitors.motion import MotionParams
 TickHook = Callable[[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, dict], None]
 # how a run ended, before the sweep's classes (see ``run_hardware_sweep``)
 END_ARRIVED, END_COLLIDED, END_FAULT, END_TIMEOUT, END_STALLED = range(5)
-FAULTS = ("", "no pose within the start-up timeout", "measured pose outside free space", "stale pose (abort)")
+FAULTS = ("", "no pose within the start-up timeout", "measured pose outside free space", "stale pose (abort)",
+          "motion monitor: speed probe")  # the last: the probe's own detail in out["detail"]
 
 
 def hardware_plant(cfg: Config) -> PlantParams:
@@ -163,6 +166,9 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
     motion_p = cfg.motion if not p.ideal else replace(cfg.motion or MotionParams(), earn_s=0.0)
     motion = BatchMotion(n, motion_p, dt)
     capping = motion_p.enabled and motion_p.earn_s > 0
+    # speed is earned: the speed probe, with the configured drive's kinematics as robotd sim gives them
+    earned = (BatchEarned(n, motion, Kinematics(**drive_kinematics_options(cfg.drive)), world, limits)
+              if capping else None)
     # the drive's link-stall budget, as robotd sim and the daemon's loop give it to the last line (#24)
     last = (BatchLastLine(clearance, n, limits.accel_max, 1.0 / loop.rate_hz, motion_p.lag_s, dt,
                           stall_s=drive_stall_budget(cfg.drive, p))
@@ -187,7 +193,7 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
     minc = clearance(hw.x, hw.y)
     out = {"end": np.full(n, END_TIMEOUT, np.int8), "fault": np.zeros(n, np.int8), "t": np.zeros(n),
            "x": np.zeros(n), "y": np.zeros(n), "th": np.zeros(n), "minc": np.zeros(n),
-           "refused": np.zeros(n, np.int64)}
+           "refused": np.zeros(n, np.int64), "detail": np.full(n, "", dtype=object)}
     tails: list[dict[str, np.ndarray]] = []
     tail_ids: list[np.ndarray] = []
     tail_t: list[np.ndarray] = []
@@ -210,7 +216,7 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
         tail_t.append(np.full(rows.size, t))
         keep = np.setdiff1d(np.arange(gid.size), rows)
         ctls.drop(ids[started[rows]])
-        for obj in (hw, motion) + tuple(o for o in (mocap, gate, last, stall) if o is not None):
+        for obj in (hw, motion) + tuple(o for o in (mocap, gate, last, stall, earned) if o is not None):
             obj.keep(keep)
         gid, has, lt, lx, ly, lth = gid[keep], has[keep], lt[keep], lx[keep], ly[keep], lth[keep]
         pv, pw, p_at, moving, minc, started = pv[keep], pw[keep], p_at[keep], moving[keep], minc[keep], started[keep]
@@ -255,6 +261,10 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
         ended_fault = np.zeros(gid.size, np.int8)
         if t > duration_s:  # the mission timeout
             verdict[:] = 2
+        if earned is not None:  # the speed probe's verdict
+            for r, detail in earned.check(np.flatnonzero(verdict == 0), t, pv, pw, p_at, has, lt, lx, ly, lth):
+                verdict[r], ended_fault[r] = 2, 4
+                out["detail"][gid[r]] = detail
         stalled = np.zeros(gid.size, bool)
         if stall is not None:
             j = np.flatnonzero((verdict == 0) & has)
@@ -288,16 +298,8 @@ def run_hardware_sweep(cfg: Config, x0: np.ndarray, y0: np.ndarray, th0: np.ndar
             vv, ww = v[go], w[go]
             if limits is not None:
                 vv, ww = apply_limits(limits, vv, ww, pv[r], pw[r], dt)
-            if capping:  # speed is earned: both axes capped by one factor until shown (SpeedEarned.cap)
-                mp = motion.p
-                s = np.ones(r.size)
-                ev, ew = motion.earned_v[r], motion.earned_w[r]
-                av = np.abs(vv)
-                with np.errstate(divide="ignore"):
-                    s = np.where(~ev & (av > mp.earn_v), mp.earn_v / av, s)
-                    aw = np.abs(ww)
-                    s = np.where(~ew & (aw * s > mp.earn_omega), mp.earn_omega / aw, s)
-                vv, ww = vv * s, ww * s
+            if earned is not None:  # speed is earned: the probe's step, or the cap after it (SpeedEarned.cap)
+                vv, ww = earned.cap(r, t, vv, ww, pv, pw, p_at, has, lt, lx, ly, lth)
             ok = np.ones(r.size, bool)
             if last is not None:
                 ok = ~last.command(r, lt[r], lx[r], ly[r], lth[r], vv, ww)
@@ -404,6 +406,8 @@ def hardware_result(cfg: Config, starts, params, progress=None, cps=None):  # no
     ended_by[end == END_STALLED] = "stall watchdog"
     for k in range(1, len(FAULTS)):
         ended_by[(end == END_FAULT) & (out["fault"] == k)] = FAULTS[k]
+    probe = (end == END_FAULT) & (out["fault"] == 4)
+    ended_by[probe] = out["detail"][probe]  # the probe's fault names the fields
     if progress is not None:
         progress(sw.Progress(float(t_end.max()) if n else 0.0, params.duration_s, 0,
                              {k: int(np.count_nonzero(outcome == j)) for j, k in enumerate(sw.OUTCOMES)}))
