@@ -48,7 +48,12 @@ LAB = ROOT / "configs" / "lab-s3.yaml"
 # but 97: its measured pose left free space (a fault) after the last line refused 44 commands until the
 # last line held each command through the drive's link-stall budget (#24); now it refuses 134 and the
 # stall watchdog stops it by the wall, in free space. No start of these 100 faults any more.
-SLICE = [0, 3, 82, 97]
+# Since the speed probe (#24) all 100 arrive (82 and 97 after 10 and 29 refusals), so the slice takes
+# two of the 100 near-wall starts that follow them (near_wall=100: the first 100 are unchanged):
+# 108's measured pose is outside free space at 0.16 s (a fault), 117 is stopped by the stall watchdog
+# by the wall after 50 refusals.
+SLICE = [0, 3, 82, 97, 108, 117]
+NEAR_WALL = 100
 
 
 def test_batch_random_is_cpythons_stream_draw_for_draw():
@@ -202,11 +207,11 @@ def test_batch_stall_ends_where_the_stall_watchdog_ends():
 @pytest.fixture(scope="module")
 def lab_slice():
     cfg = loader.load(LAB)
-    s = make_starts(cfg.world, n=100, seed=1)
+    s = make_starts(cfg.world, n=100, seed=1, near_wall=NEAR_WALL)
     sel = np.array(SLICE)
     starts = Starts(s.x[sel], s.y[sel], s.theta_deg[sel], np.arange(sel.size))
     plant = hardware_plant(cfg)
-    seeds = start_seeds(cfg, 100, plant)[sel]  # each keeps its seed from the 100-start sample
+    seeds = start_seeds(cfg, 100 + NEAR_WALL, plant)[sel]  # each keeps its seed from the whole sample
     out = run_hardware_sweep(cfg, starts.x, starts.y, starts.theta, cfg.sim.dt, cfg.sim.duration_s, cfg.limits,
                              seeds, plant)
     return cfg, starts, seeds, plant, out
@@ -228,7 +233,7 @@ def test_sweep_agrees_with_robotd_sim_plant_hardware_start_by_start(lab_slice, k
 
 def test_the_slice_covers_every_way_a_run_ends(lab_slice):
     out = lab_slice[4]
-    assert {0, 4} <= set(out["end"].tolist()) and (out["end"] == END_ARRIVED).sum() >= 2
+    assert {0, 2, 4} <= set(out["end"].tolist()) and (out["end"] == END_ARRIVED).sum() >= 2
     assert out["refused"].max() > 0
 
 
@@ -258,7 +263,7 @@ def test_a_plant_the_sweep_cannot_model_is_refused_in_one_line(tmp_path):
 def test_run_sweep_on_the_hardware_plant_explains_every_start_that_did_not_arrive(lab_slice):
     cfg, starts, *_ = lab_slice
     r = run_sweep(cfg, starts, SweepParams(dt=cfg.sim.dt, duration_s=3.0, limits=cfg.limits, plant="hardware"))
-    assert r.seeds.tolist() == [0, 1, 2, 3]  # sim.seed + the start's index
+    assert r.seeds.tolist() == list(range(len(SLICE)))  # sim.seed + the start's index
     names = [OUTCOMES[int(k)] for k in r.outcome]
     assert "arrived" not in names  # none arrives in 3 s
     whys = [why(r, j) for j in range(len(starts))]
