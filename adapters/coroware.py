@@ -103,6 +103,7 @@ class CorowareSerialSink:
         self.max_stall_s = 0.0  # the longest command → reply time seen, late replies included
         self.stalls_over_budget = 0
         self._written_at: dict[int, float] = {}  # sequence number → when it was written (until answered)
+        self._last_line = ""  # the last line written: close() makes sure it is a stop
         # sub-tick commands: each wheel's rounding residual is carried to the next mogo
         self.subtick = SubTick(2, kin.max_ticks, enabled=subtick)
         self.reply_timeout = reply_timeout_s
@@ -191,6 +192,7 @@ class CorowareSerialSink:
             self._sent += 1
             self.last_write = time.perf_counter()
             self._written_at[self._sent] = self.last_write
+            self._last_line = line
             return self._sent
 
     def _flush_input(self) -> None:
@@ -539,7 +541,10 @@ class CorowareSerialSink:
             if self._unready_since is not None:
                 until = min(until, self._unready_since + self.unreachable_timeout + 1e-3)
             try:
-                await asyncio.wait_for(self._ack("stop"), max(0.0, until - time.monotonic()))
+                if self._unready_since is None:  # the link is up: the ACK (or a fault) comes
+                    await self._ack("stop")
+                else:  # down: wait no longer than the link may stay down before the mission ends
+                    await asyncio.wait_for(self._ack("stop"), max(0.0, until - time.monotonic()))
                 return
             except TimeoutError:
                 self._raise_if_unreachable()
@@ -572,7 +577,9 @@ class CorowareSerialSink:
                 pass
         if rec is not None:
             rec.cancel()
-        if not self._stop_heard and self._refused is None:
+        # a reconnection cancelled above may have written after the confirmed stop (its `fw`): the
+        # board's last word must still be a stop
+        if self._refused is None and (not self._stop_heard or self._last_line != "stop"):
             self.final_stops += 1
             try:
                 self._write("stop")  # the final attempt: no reply awaited, the port closes next

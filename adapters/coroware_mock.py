@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import select
 import threading
 import time
 import tty
@@ -73,6 +74,7 @@ class MockFirmware:
         if self.closed:
             return
         self.closed = True
+        self._drain()
         try:
             asyncio.get_running_loop().remove_reader(self.master)
         except (ValueError, OSError, RuntimeError):
@@ -90,6 +92,17 @@ class MockFirmware:
             os.write(self.master, text.encode())
         except OSError:
             pass
+
+    def _drain(self) -> None:
+        """The lines the host wrote just before it closed its end (its final ``stop``): a real board
+        reads and executes them, so they are received and executed here too before the pty goes."""
+        while select.select([self.master], [], [], 0)[0]:
+            before = (len(self._buf), len(self.received))
+            self._readable()
+            if (len(self._buf), len(self.received)) == before:  # nothing more could be read
+                break
+        while not self._queue.empty():
+            self._reply(self._queue.get_nowait())
 
     def _readable(self) -> None:
         try:
