@@ -8,6 +8,7 @@ import json
 import socket
 import subprocess
 import sys
+import threading
 from dataclasses import replace
 from pathlib import Path
 
@@ -162,25 +163,34 @@ def test_stale_and_resumed_print_to_stderr_as_they_happen(tmp_path):
     cfg.write_text(yaml.safe_dump(data))
     run = subprocess.Popen([*CLI, "run", str(cfg), "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sending, stop = threading.Event(), threading.Event()
+
+    def emitter():  # a 100 Hz Tracker that pauses while `sending` is clear
+        frame = 1
+        while not stop.is_set():
+            if sending.is_set():
+                sock.sendto(build_datagram(frame, [_obj()]), ("127.0.0.1", port))
+                frame += 1
+            clock_sleep(0.01)
+
+    th = threading.Thread(target=emitter, daemon=True)
+    th.start()
     try:
-        frame = [1]
-
-        def burst(n):
-            for _ in range(n):
-                sock.sendto(build_datagram(frame[0], [_obj()]), ("127.0.0.1", port))
-                frame[0] += 1
-                clock_sleep(0.01)
-
-        burst(100)  # 1 s of poses: the mission starts, the robot moves (the mock drive: pose is fixed here)
-        line = _readline(run, 10)
+        sending.set()  # poses until the mission has started (the source may open after the first ones)
+        line = _readline(run, 30)
         # the mock drive says so first (stderr is a pipe: the journal's text form, behind its level)
         assert line.startswith("robotd: info: simulated run: drive (mock)"), line
-        line = _readline(run, 10)
+        line = _readline(run, 30)  # every mission starts with the speed probe: the mission runs
+        assert "speed probe" in line, line
+        sending.clear()  # the Tracker pauses: the stale line comes while the mission still runs
+        line = _next_event(run, 10)
         assert "stale pose" in line, line
-        burst(20)
-        line = _readline(run, 10)
+        sending.set()
+        line = _next_event(run, 10)
         assert "resumed" in line, line
     finally:
+        stop.set()
+        th.join(5)
         sock.close()
         run.kill()
         run.communicate(timeout=30)
@@ -196,6 +206,13 @@ def clock_sleep(s):
     import time
 
     time.sleep(s)  # pacing the emitter like a 100 Hz Tracker; not synchronisation
+
+
+def _next_event(proc, timeout):
+    """The next stderr line that is not the speed probe's (every mission starts with it: docs/bringup.md)."""
+    while "speed probe" in (line := _readline(proc, timeout)):
+        pass
+    return line
 
 
 def _readline(proc, timeout):
